@@ -34,6 +34,7 @@ import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
+import cloudsph.gravity as grav
 from cloudsph.gravity import accelerations, direct_accelerations
 
 
@@ -63,9 +64,9 @@ def uniform_sphere(n, rng):
 def accuracy_table(args):
     """Median / 99th-percentile relative force errors of the tree against the direct sum."""
     rng = np.random.default_rng(args.seed)
-    print("| model | N | theta | multipoles | median rel. err | 99th pct rel. err | "
-          "interactions per target (nodes + pairs) |")
-    print("|---|---|---|---|---|---|---|")
+    print("| model | N | theta | theta_local | multipoles | median rel. err | 99th pct rel. err | "
+          "interactions per target (nodes + pairs; + sources per group expansion) |")
+    print("|---|---|---|---|---|---|---|---|")
     import cloudsph.gravity as grav
 
     for n in args.n:
@@ -77,12 +78,21 @@ def accuracy_table(args):
             sel = np.arange(n) if n <= 20_000 else rng.choice(n, size=args.sample, replace=False)
             ref, _ = direct_accelerations(pos, m, h, targets=sel)
             for th in (0.3, 0.45, 0.6, 0.8):
-                for qp in (False, True):
-                    a, _ = accelerations(pos, m, h, theta=th, quadrupole=qp)
-                    med, p99 = rel_err(a[sel], ref)
-                    nn, npair = grav.last_interaction_counts
-                    print(f"| {name} | {n:.0e} | {th:.2f} | {'quadrupole' if qp else 'monopole'} "
-                          f"| {med:.2e} | {p99:.2e} | {nn:.0f} + {npair:.0f} |", flush=True)
+                for thl in args.theta_local:
+                    for qp in (False, True):
+                        a, _ = accelerations(pos, m, h, theta=th, quadrupole=qp, theta_local=thl)
+                        med, p99 = rel_err(a[sel], ref)
+                        print(f"| {name} | {n:.0e} | {th:.2f} | {thl:.2f} | "
+                              f"{'quadrupole' if qp else 'monopole'} | {med:.2e} | {p99:.2e} | "
+                              f"{_counts()} |", flush=True)
+
+
+def _counts():
+    """'near nodes + pairs (+ far sources per group)' of the last cloudsph call."""
+    import cloudsph.gravity as grav
+
+    nodes, pairs, far = grav.last_interaction_counts
+    return f"{nodes:.0f} + {pairs:.0f}" + (f" (+ {far:.0f})" if far > 0 else "")
 
 
 _COMPILE_SNIPPET = """
@@ -113,38 +123,49 @@ def compile_times():
 
 def summary(rows, threads):
     """Speed ratios against pytreegrav and the N log N scaling of the 1-thread times."""
-    ours = [r for r in rows if r[0] == "cloudsph"]
+    ours = [r for r in rows if r[0].startswith("cloudsph")]
     theirs = [r for r in rows if r[0] == "pytreegrav"]
     if theirs:
         print()
-        print("| N | threads | pytreegrav theta | pytreegrav s | 99th pct | cloudsph same theta: s, ratio | "
-              "fastest cloudsph with 99th pct <= pytreegrav's: theta, s, ratio |")
-        print("|---|---|---|---|---|---|---|")
+        print("| N | threads | pytreegrav theta | pytreegrav s | 99th pct | cloudsph variant | "
+              "same theta: s, ratio | fastest with 99th pct <= pytreegrav's: theta, s, ratio |")
+        print("|---|---|---|---|---|---|---|---|")
         for _, n, nth, th, dt, _cpu, _med, p99, _ in theirs:
-            same = [r for r in ours if r[1] == n and r[2] == nth and r[3] == th]
-            ok = [r for r in ours if r[1] == n and r[2] == nth and r[7] <= p99]
-            col1 = f"{same[0][4]:.3f}, {dt / same[0][4]:.1f}x" if same else "-"
-            best = min(ok, key=lambda r: r[4]) if ok else None
-            col2 = f"{best[3]:.2f}, {best[4]:.3f}, {dt / best[4]:.1f}x" if best else "none"
-            print(f"| {n:.0e} | {nth} | {th:.2f} | {dt:.3f} | {p99:.2e} | {col1} | {col2} |")
+            for code in sorted({r[0] for r in ours}):
+                mine = [r for r in ours if r[0] == code and r[1] == n and r[2] == nth]
+                same = [r for r in mine if r[3] == th]
+                ok = [r for r in mine if r[7] <= p99]
+                col1 = f"{same[0][4]:.3f}, {dt / same[0][4]:.1f}x" if same else "-"
+                best = min(ok, key=lambda r: r[4]) if ok else None
+                col2 = f"{best[3]:.2f}, {best[4]:.3f}, {dt / best[4]:.1f}x" if best else "none"
+                print(f"| {n:.0e} | {nth} | {th:.2f} | {dt:.3f} | {p99:.2e} | {code} | {col1} | "
+                      f"{col2} |")
     ns = sorted({r[1] for r in ours})
     if len(ns) > 1 and 1 in threads:
         print()
         print("Scaling (1 thread): time / (N log2 N) relative to the smallest N (1.00 = exactly N log N)")
-        for code in ("cloudsph", "pytreegrav"):
+        for code in sorted({r[0] for r in rows}):
             for th in sorted({r[3] for r in rows if r[0] == code}):
                 t = {r[1]: r[4] for r in rows if r[0] == code and r[2] == 1 and r[3] == th}
                 if len(t) < 2:
                     continue
                 n0 = min(t)
                 norm = {n: (t[n] / (n * np.log2(n))) / (t[n0] / (n0 * np.log2(n0))) for n in sorted(t)}
-                print(f"  {code} theta {th:.2f}: " + ", ".join(f"N={n:.0e}: {v:.2f}" for n, v in norm.items()))
+                steps = sorted(t)
+                growth = ", ".join(
+                    f"{a:.0e}->{b:.0e} x{t[b] / t[a]:.1f} (N log N x{b * np.log2(b) / (a * np.log2(a)):.1f})"
+                    for a, b in zip(steps, steps[1:]))
+                print(f"  {code} theta {th:.2f}: " + ", ".join(f"N={n:.0e}: {v:.2f}" for n, v in norm.items())
+                      + f"; time growth {growth}")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--n", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
     ap.add_argument("--theta", type=float, nargs="+", default=[0.45, 0.7])
+    ap.add_argument("--theta-local", type=float, nargs="+", default=[0.0, grav.THETA_LOCAL],
+                    help="cloudsph far-field expansion thresholds (0 = plain grouped Barnes-Hut; "
+                         f"default: 0 and the library default {grav.THETA_LOCAL})")
     ap.add_argument("--ptg-theta", type=float, nargs="+", default=None,
                     help="pytreegrav thetas (default: 0.45 0.7)")
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
@@ -189,8 +210,6 @@ def main(argv=None):
                           quadrupole=True, parallel=par)
         print(f"pytreegrav compile/cache-load: {time.perf_counter() - t0:.2f} s")
 
-    import cloudsph.gravity as grav
-
     rows = []
     for n in args.n:
         pos = plummer(n, rng)
@@ -203,17 +222,19 @@ def main(argv=None):
         for nth in args.threads:
             numba.set_num_threads(nth)
             reps = max(1, args.repeat if n <= 100_000 else args.repeat_big)
-            for th in args.theta:
-                dt = cpu = np.inf
-                for _ in range(reps):
-                    t0, c0 = time.perf_counter(), time.process_time()
-                    a, _ = accelerations(pos, m, h, theta=th, quadrupole=True)
-                    dt = min(dt, time.perf_counter() - t0)
-                    cpu = min(cpu, time.process_time() - c0)
-                med, p99 = rel_err(a[sel], ref_mean)
-                nodes, pairs = grav.last_interaction_counts
-                rows.append(("cloudsph", n, nth, th, dt, cpu, med, p99, f"{nodes:.0f} + {pairs:.0f}"))
-                print(*_fmt(rows[-1]), flush=True)
+            for thl in args.theta_local:
+                code = f"cloudsph theta_local={thl:g}"
+                for th in args.theta:
+                    dt = cpu = np.inf
+                    for _ in range(reps):
+                        t0, c0 = time.perf_counter(), time.process_time()
+                        a, _ = accelerations(pos, m, h, theta=th, quadrupole=True,
+                                             theta_local=thl)
+                        dt = min(dt, time.perf_counter() - t0)
+                        cpu = min(cpu, time.process_time() - c0)
+                    med, p99 = rel_err(a[sel], ref_mean)
+                    rows.append((code, n, nth, th, dt, cpu, med, p99, _counts()))
+                    print(*_fmt(rows[-1]), flush=True)
             if ptg is None:
                 continue
             for th in ptg_thetas:
@@ -232,7 +253,7 @@ def main(argv=None):
                 print(*_fmt(rows[-1]), flush=True)
     print()
     print("| code | N | threads | theta | wall s (force + potential) | CPU s | median rel. err | "
-          "99th pct rel. err | interactions per target (nodes + pairs) |")
+          "99th pct rel. err | interactions per target (nodes + pairs; + far sources per group) |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print("| " + " | ".join(_fmt(r)) + " |")

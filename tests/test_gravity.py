@@ -262,7 +262,7 @@ def test_bad_input():
     m, h = np.ones(4), np.ones(4)
     for kw in ({"theta": 0.0}, {"theta": 3.0}, {"pair_softening": "plummer"},
                {"criterion": "x"}, {"active": np.ones(3, bool)}, {"zeta": np.ones(4)},
-               {"group_size": 0}):
+               {"group_size": 0}, {"theta_local": -0.1}, {"theta_local": 1.0}):
         with pytest.raises(InputError):
             accelerations(pos, m, h, **kw)
     with pytest.raises(InputError):

@@ -83,7 +83,8 @@ def gravity_callback(config: Config):
                              quadrupole=g.quadrupole,
                              criterion="bh" if g.opening == "geometric" else "relative",
                              alpha=g.relative_tolerance, active=active_mask,
-                             leaf_size=g.leaf_size, extra_sources=extra_sources)
+                             leaf_size=g.leaf_size, theta_local=g.theta_local,
+                             extra_sources=extra_sources)
 
     return gravity
 

@@ -30,15 +30,19 @@ from cloudsph.gravity.walk import (
     PAIR_MAX,
     PAIR_MEAN,
     make_groups,
+    pack_nodes,
     walk_groups,
 )
 from cloudsph.tree.octree import Octree, build_octree, node_max
 
 __all__ = ["accelerations", "direct_accelerations", "potential_energy"]
 
-#: mean (multipole interactions, particle pairs) per active target of the last ``accelerations``
-#: call (a diagnostic for tuning and benchmarks)
-last_interaction_counts = np.zeros(2)
+#: mean (multipole interactions, particle pairs, sources in the group's local expansion) per
+#: active target of the last ``accelerations`` call (a diagnostic for tuning and benchmarks)
+last_interaction_counts = np.zeros(3)
+
+#: default ``theta_local`` of :func:`accelerations` (see its docstring and walk.py)
+THETA_LOCAL = 0.1
 
 _PAIR = {"mean": PAIR_MEAN, "max": PAIR_MAX, "gradh": PAIR_GRADH}
 _CRIT = {"bh": CRIT_BH, "relative": CRIT_RELATIVE}
@@ -98,8 +102,8 @@ def _prepare(positions, masses, smoothing_lengths, pair_softening, zeta, omega):
 def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=True, *,
                   criterion="bh", alpha=0.005, old_accelerations=None, pair_softening="mean",
                   zeta=None, omega=None, active=None, gravitating=None, extra_sources=None,
-                  G=1.0, leaf_size=16, group_size=256, direct_leaf_max=2,
-                  opening_size="bbox", tree: Octree | None = None):
+                  G=1.0, leaf_size=16, group_size=512, direct_leaf_max=2,
+                  opening_size="bbox", theta_local=THETA_LOCAL, tree: Octree | None = None):
     """Kernel-softened self-gravity by the grouped tree walk (thesis §3.2-3.2.3).
 
     Parameters
@@ -133,6 +137,12 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
         The size s of eq. 3.18: diagonal of the node's tight bounding box (default; the smallest
         box holding the cell's particles) or of the geometric octree cell (``sqrt(3) * side``,
         literally the thesis's "diagonal of the cell"; more nodes opened at the same theta).
+    theta_local : float
+        Far-field local expansion: an accepted node whose centre of mass is farther than
+        ``r_g / theta_local`` from the centre of a target group (``r_g`` = half the diagonal of
+        the group's box) enters a third-order Taylor expansion of its multipole field about the
+        group centre, evaluated once per target, instead of being summed for every target
+        (Dehnen 2002; see walk.py). 0 turns it off (plain grouped Barnes-Hut).
     tree : Octree, optional
         A tree already built over ``positions`` (only without masks and extra sources).
 
@@ -154,6 +164,9 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
             raise InputError(f"{name}: got {v}; allowed: integer >= 1")
     if opening_size not in ("bbox", "cell"):
         raise InputError(f"opening_size: got {opening_size!r}; allowed: 'bbox', 'cell'")
+    if not (0.0 <= float(theta_local) < 1.0):
+        raise InputError(f"theta_local: got {theta_local}; allowed: 0 <= theta_local < 1 "
+                         "(0 = no local expansion)")
     if int(direct_leaf_max) < 0:
         raise InputError(f"direct_leaf_max: got {direct_leaf_max}; allowed: integer >= 0")
     act = _mask(active, "active", n, True)
@@ -167,7 +180,8 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
                                   zeta=zeta, omega=omega, active=act, gravitating=grav,
                                   extra_sources=extra_sources, G=1.0, leaf_size=leaf_size,
                                   group_size=group_size, direct_leaf_max=direct_leaf_max,
-                                  opening_size=opening_size, tree=tree)
+                                  opening_size=opening_size, theta_local=theta_local,
+                                  tree=tree)
         else:
             a0 = _as_f64(old_accelerations, "old_accelerations", (n, 3)) / G
         amod = np.sqrt(np.sum(a0 * a0, axis=1))
@@ -210,17 +224,18 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
     if opening_size == "cell":
         ndiag = np.sqrt(3.0) * tree.node_size
     nhmax = node_max(tree, src_h)
+    nodef, nodei = pack_nodes(tree, nmass, ncom, nquad, ndiag, nhmax)
     spos = np.ascontiguousarray(src_pos[order])
     sact = np.ascontiguousarray(src_act[order])
     groups = make_groups(tree, sact, int(group_size))
     out_acc = np.zeros((order.shape[0], 3))
     out_pot = np.zeros(order.shape[0])
-    out_nint = np.zeros((order.shape[0], 2), dtype=np.int64)
+    out_nint = np.zeros((order.shape[0], 3), dtype=np.int64)
     with parallel_chunksize(4):  # dynamic hand-out of group blocks (load balance)
-        walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, src_m[order], src_h[order],
+        walk_groups(nodef, nodei, spos, src_m[order], src_h[order],
                     src_zo[order], use_zeta, sact, src_amod[order], groups, _CRIT[criterion],
                     float(theta), float(alpha), mode, bool(quadrupole), int(direct_leaf_max),
-                    out_acc, out_pot, out_nint)
+                    float(theta_local), out_acc, out_pot, out_nint)
     global last_interaction_counts
     last_interaction_counts = out_nint[sact].sum(axis=0) / max(int(sact.sum()), 1)
     res_acc = np.zeros((order.shape[0], 3))

@@ -137,47 +137,145 @@ def _gcd(a, b):
     return a
 
 
-@njit(cache=True, fastmath=False)
-def _box_dist2(alo, ahi, blo, bhi):
-    d2 = 0.0
-    for d in range(3):
-        t = blo[d] - ahi[d]
-        u = alo[d] - bhi[d]
-        if t > 0.0:
-            d2 += t * t
-        elif u > 0.0:
-            d2 += u * u
-    return d2
+# ---- far field: local Taylor expansion about the group centre ------------------------------
+# G[0] = Phi, G[1:4] = dPhi/dx_i, G[4:10] = d2Phi/dx_i dx_j (xx, yy, zz, xy, xz, yz),
+# G[10:20] = d3Phi/dx_i dx_j dx_k (xxx, xxy, xxz, xyy, xyz, xzz, yyy, yyz, yzz, zzz).
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def _g3(p, c, a5, b35, xi, xj, xk, qij, qik, qjk, qi, qj, qk, dij, dik, djk):
+    """One component of d3Phi/dx_i dx_j dx_k (see ``local_add``); d.. are Kronecker deltas."""
+    return (p * xi * xj * xk - c * (dij * xk + dik * xj + djk * xi)
+            + a5 * (qij * xk + qik * xj + qjk * xi + qi * djk + qj * dik + qk * dij)
+            - b35 * (qi * xj * xk + qj * xi * xk + qk * xi * xj))
 
 
 @njit(cache=True, fastmath=False)
-def _point_box_dist2(x, y, z, lo, hi):
-    d2 = 0.0
-    if x < lo[0]:
-        d2 += (lo[0] - x) ** 2
-    elif x > hi[0]:
-        d2 += (x - hi[0]) ** 2
-    if y < lo[1]:
-        d2 += (lo[1] - y) ** 2
-    elif y > hi[1]:
-        d2 += (y - hi[1]) ** 2
-    if z < lo[2]:
-        d2 += (lo[2] - z) ** 2
-    elif z > hi[2]:
-        d2 += (z - hi[2]) ** 2
-    return d2
+def local_add(G, mass, x, y, z, qxx, qyy, qzz, qxy, qxz, qyz):
+    """Add one source's field to the local expansion ``G`` (layout above), G = 1.
+
+    (x, y, z) = expansion centre - source centre of mass, Q the traceless quadrupole of eq. 3.20
+    (zeros for a monopole). The source potential is the quadrupole-order field of eq. 3.21,
+    ``Phi(X) = -M/r - (X.Q.X)/(2 r^5)``; G receives Phi and its first three Cartesian derivatives
+    at X (the derivative tensors of 1/r, Dehnen 2002 §2), with ``q = Q.X``, ``s = X.Q.X``:
+
+        dPhi/dX_i      = (M/r^3 + 5 s/(2 r^7)) X_i - q_i/r^5
+        d2Phi/dX_i X_j = (M/r^3 + 5 s/(2 r^7)) d_ij - (3M/r^5 + 35 s/(2 r^9)) X_i X_j
+                         - Q_ij/r^5 + 5 (q_i X_j + q_j X_i)/r^7
+        d3Phi/dX_i X_j X_k = (15 M/r^7 + 315 s/(2 r^11)) X_i X_j X_k
+                         - (3M/r^5 + 35 s/(2 r^9)) (d_ij X_k + d_ik X_j + d_jk X_i)
+                         + 5/r^7 (Q_ij X_k + Q_ik X_j + Q_jk X_i + q_i d_jk + q_j d_ik + q_k d_ij)
+                         - 35/r^9 (q_i X_j X_k + q_j X_i X_k + q_k X_i X_j)
+
+    so that a target at offset delta from the centre gets the field to third order in delta
+    (``local_eval``).
+    """
+    ri2 = 1.0 / (x * x + y * y + z * z)
+    ri = np.sqrt(ri2)
+    ri3 = ri * ri2
+    ri5 = ri3 * ri2
+    ri7 = ri5 * ri2
+    ri9 = ri7 * ri2
+    qx = qxx * x + qxy * y + qxz * z
+    qy = qxy * x + qyy * y + qyz * z
+    qz = qxz * x + qyz * y + qzz * z
+    s = qx * x + qy * y + qz * z
+    c1 = mass * ri3 + 2.5 * s * ri7
+    c2 = 3.0 * mass * ri5 + 17.5 * s * ri9
+    p = 15.0 * mass * ri7 + 157.5 * s * ri9 * ri2
+    a5 = 5.0 * ri7
+    b35 = 35.0 * ri9
+    G[0] -= mass * ri + 0.5 * s * ri5
+    G[1] += c1 * x - qx * ri5
+    G[2] += c1 * y - qy * ri5
+    G[3] += c1 * z - qz * ri5
+    G[4] += c1 - c2 * x * x - qxx * ri5 + 10.0 * qx * x * ri7
+    G[5] += c1 - c2 * y * y - qyy * ri5 + 10.0 * qy * y * ri7
+    G[6] += c1 - c2 * z * z - qzz * ri5 + 10.0 * qz * z * ri7
+    G[7] += -c2 * x * y - qxy * ri5 + a5 * (qx * y + qy * x)
+    G[8] += -c2 * x * z - qxz * ri5 + a5 * (qx * z + qz * x)
+    G[9] += -c2 * y * z - qyz * ri5 + a5 * (qy * z + qz * y)
+    G[10] += _g3(p, c2, a5, b35, x, x, x, qxx, qxx, qxx, qx, qx, qx, 1.0, 1.0, 1.0)
+    G[11] += _g3(p, c2, a5, b35, x, x, y, qxx, qxy, qxy, qx, qx, qy, 1.0, 0.0, 0.0)
+    G[12] += _g3(p, c2, a5, b35, x, x, z, qxx, qxz, qxz, qx, qx, qz, 1.0, 0.0, 0.0)
+    G[13] += _g3(p, c2, a5, b35, x, y, y, qxy, qxy, qyy, qx, qy, qy, 0.0, 0.0, 1.0)
+    G[14] += _g3(p, c2, a5, b35, x, y, z, qxy, qxz, qyz, qx, qy, qz, 0.0, 0.0, 0.0)
+    G[15] += _g3(p, c2, a5, b35, x, z, z, qxz, qxz, qzz, qx, qz, qz, 0.0, 0.0, 1.0)
+    G[16] += _g3(p, c2, a5, b35, y, y, y, qyy, qyy, qyy, qy, qy, qy, 1.0, 1.0, 1.0)
+    G[17] += _g3(p, c2, a5, b35, y, y, z, qyy, qyz, qyz, qy, qy, qz, 1.0, 0.0, 0.0)
+    G[18] += _g3(p, c2, a5, b35, y, z, z, qyz, qyz, qzz, qy, qz, qz, 0.0, 0.0, 1.0)
+    G[19] += _g3(p, c2, a5, b35, z, z, z, qzz, qzz, qzz, qz, qz, qz, 1.0, 1.0, 1.0)
 
 
-@njit(cache=True, fastmath=False, parallel=True)
-def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, use_zeta, sact,
-                samin, groups, crit, theta, alpha, mode, quadrupole, direct_leaf_max,
+@njit(cache=True, fastmath=False)
+def local_eval(G, dx, dy, dz):
+    """Potential and acceleration at offset (dx, dy, dz) from the expansion centre:
+    ``Phi = G0 + G1.d + d.G2.d / 2 + G3[d,d,d] / 6``, ``a = -(G1 + G2.d + G3[.,d,d] / 2)``."""
+    # G3 contracted twice with d, component by component
+    h0 = (G[10] * dx * dx + G[13] * dy * dy + G[15] * dz * dz
+          + 2.0 * (G[11] * dx * dy + G[12] * dx * dz + G[14] * dy * dz))
+    h1 = (G[11] * dx * dx + G[16] * dy * dy + G[18] * dz * dz
+          + 2.0 * (G[13] * dx * dy + G[14] * dx * dz + G[17] * dy * dz))
+    h2 = (G[12] * dx * dx + G[17] * dy * dy + G[19] * dz * dz
+          + 2.0 * (G[14] * dx * dy + G[15] * dx * dz + G[18] * dy * dz))
+    s0 = G[4] * dx + G[7] * dy + G[8] * dz
+    s1 = G[7] * dx + G[5] * dy + G[9] * dz
+    s2 = G[8] * dx + G[9] * dy + G[6] * dz
+    g0 = G[1] + s0 + 0.5 * h0
+    g1 = G[2] + s1 + 0.5 * h1
+    g2 = G[3] + s2 + 0.5 * h2
+    phi = (G[0] + G[1] * dx + G[2] * dy + G[3] * dz + 0.5 * (s0 * dx + s1 * dy + s2 * dz)
+           + (h0 * dx + h1 * dy + h2 * dz) / 6.0)
+    return phi, -g0, -g1, -g2
+
+
+# Packed node records for the walk, one row per node. The opening test of a visit reads only the
+# first five fields (one cache line), instead of one cache line per array.
+F_COM, F_DIAG2, F_LEAF, F_HMAX, F_LO, F_HI, F_MASS, F_QUAD = 0, 3, 4, 5, 6, 9, 12, 13
+NODE_FIELDS = 20
+I_START, I_COUNT, I_SKIP, I_LEAF = 0, 1, 2, 3
+
+
+@njit(cache=True, fastmath=False)
+def pack_nodes(tree, nmass, ncom, nquad, ndiag, nhmax):
+    """Float records (com, diag^2, is_leaf, h_max, lo, hi, mass, quadrupole; the F_* columns) and
+    int records (start, count, skip, is_leaf) of every node, in the tree's depth-first order."""
+    m = tree.node_start.shape[0]
+    nodef = np.zeros((m, NODE_FIELDS))
+    nodei = np.empty((m, 4), dtype=np.int64)
+    for i in range(m):
+        for d in range(3):
+            nodef[i, F_LO + d] = tree.node_lo[i, d]
+            nodef[i, F_HI + d] = tree.node_hi[i, d]
+            nodef[i, F_COM + d] = ncom[i, d]
+        nodef[i, F_HMAX] = nhmax[i]
+        nodef[i, F_DIAG2] = ndiag[i] * ndiag[i]
+        nodef[i, F_MASS] = nmass[i]
+        nodef[i, F_LEAF] = 1.0 if tree.node_is_leaf[i] else 0.0
+        for q in range(6):
+            nodef[i, F_QUAD + q] = nquad[i, q]
+        nodei[i, I_START] = tree.node_start[i]
+        nodei[i, I_COUNT] = tree.node_count[i]
+        nodei[i, I_SKIP] = tree.node_skip[i]
+        nodei[i, I_LEAF] = 1 if tree.node_is_leaf[i] else 0
+    return nodef, nodei
+
+
+@njit(cache=True, fastmath=False, parallel=True, error_model="numpy")
+def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
+                samin, groups, crit, theta, alpha, mode, quadrupole, direct_leaf_max, theta_local,
                 out_acc, out_pot, out_nint):
     """Accelerations and potentials (G = 1) of the active slots, written in slot (tree) order.
 
-    ``out_nint[k]`` receives (number of multipole interactions, number of particle pairs).
+    ``out_nint[k]`` receives (number of multipole interactions evaluated for the target, number
+    of particle pairs, number of sources taken into the group's local expansion). With
+    ``theta_local > 0`` an accepted node whose centre of mass lies at ``|x_cm - c_g| > r_g /
+    theta_local`` from the group centre ``c_g`` (``r_g`` = half the diagonal of the group's box)
+    goes into a third-order Taylor expansion of its field about ``c_g`` (``local_add``),
+    evaluated once per target (``local_eval``), instead of being summed for every target.
     """
     ngroups = groups.shape[0]
-    m = tree.node_start.shape[0]
+    m = nodei.shape[0]
     # Fixed blocks of consecutive groups. The prange splits its iterations into one contiguous
     # range per thread; iteration ch handles block (ch * stride) mod nchunk, stride coprime to
     # nchunk, so that every thread gets blocks from all over the tree (load balance). Which thread
@@ -191,6 +289,8 @@ def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, us
         while _gcd(stride, nchunk) != 1:
             stride += 1
     theta2 = theta * theta
+    thl2 = theta_local * theta_local
+    use_local = theta_local > 0.0
     for ch in prange(nchunk):
         blk = (ch * stride) % nchunk
         g0 = (blk * ngroups) // nchunk
@@ -212,10 +312,12 @@ def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, us
         az = np.empty(tcap)
         ph = np.empty(tcap)
         ghi = np.empty(3)
+        gloc = np.empty(20)
+        cg = np.empty(3)
         for gi in range(g0, g1):
             g = groups[gi]
-            b = tree.node_start[g]
-            e = b + tree.node_count[g]
+            b = nodei[g, I_START]
+            e = b + nodei[g, I_COUNT]
             first = True
             ghmax = 0.0
             amin = np.inf
@@ -234,49 +336,112 @@ def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, us
                 if samin[k] < amin:
                     amin = samin[k]
             use_rel = crit == CRIT_RELATIVE and amin > 0.0 and amin < np.inf
+            rg2 = 0.0
+            for d in range(3):
+                cg[d] = 0.5 * (glo[d] + ghi[d])
+                rg2 += 0.25 * (ghi[d] - glo[d]) ** 2
+            for q in range(20):
+                gloc[q] = 0.0
+            nfar = 0
             # ---- walk: build the interaction lists
             nn = 0
             nl = 0
             i = 0
+            lo0 = glo[0]
+            lo1 = glo[1]
+            lo2 = glo[2]
+            hi0 = ghi[0]
+            hi1 = ghi[1]
+            hi2 = ghi[2]
             while i < m:
-                bb2 = _box_dist2(glo, ghi, tree.node_lo[i], tree.node_hi[i])
-                if mode == PAIR_MEAN:
-                    rs = ghmax + nhmax[i]
+                # opening test first (most visits end there): d = distance from the group's box
+                # to the node's centre of mass, s^2 = squared diagonal of the node's box
+                cx = nodef[i, F_COM]
+                cy = nodef[i, F_COM + 1]
+                cz = nodef[i, F_COM + 2]
+                u = max(lo0 - cx, cx - hi0, 0.0)
+                d2 = u * u
+                u = max(lo1 - cy, cy - hi1, 0.0)
+                d2 += u * u
+                u = max(lo2 - cz, cz - hi2, 0.0)
+                d2 += u * u
+                s2 = nodef[i, F_DIAG2]
+                if use_rel:
+                    accept = s2 < d2 and nodef[i, F_MASS] * s2 < alpha * amin * d2 * d2
                 else:
-                    rs = 2.0 * max(ghmax, nhmax[i])
-                accept = False
+                    accept = s2 < theta2 * d2
+                leaf = nodef[i, F_LEAF] != 0.0
+                if not (accept or leaf):
+                    i += 1
+                    continue
+                # softening test: minimum box-box distance against the largest pair support
+                u = max(nodef[i, F_LO] - hi0, lo0 - nodef[i, F_HI], 0.0)
+                bb2 = u * u
+                u = max(nodef[i, F_LO + 1] - hi1, lo1 - nodef[i, F_HI + 1], 0.0)
+                bb2 += u * u
+                u = max(nodef[i, F_LO + 2] - hi2, lo2 - nodef[i, F_HI + 2], 0.0)
+                bb2 += u * u
+                if mode == PAIR_MEAN:
+                    rs = ghmax + nodef[i, F_HMAX]
+                else:
+                    rs = 2.0 * max(ghmax, nodef[i, F_HMAX])
                 soft = bb2 <= rs * rs
-                if not soft:
-                    d2 = _point_box_dist2(ncom[i, 0], ncom[i, 1], ncom[i, 2], glo, ghi)
-                    s2 = ndiag[i] * ndiag[i]
-                    if use_rel:
-                        accept = s2 < d2 and nmass[i] * s2 < alpha * amin * d2 * d2
+                accept = accept and not soft
+                j0 = nodei[i, I_START]
+                j1 = j0 + nodei[i, I_COUNT]
+                tiny = leaf and j1 - j0 <= direct_leaf_max
+                if accept and use_local:
+                    # far from the whole group: into the local expansion about c_g
+                    far = True
+                    if tiny:
+                        for j in range(j0, j1):
+                            r2c = 0.0
+                            for d in range(3):
+                                r2c += (cg[d] - spos[j, d]) ** 2
+                            far = far and rg2 < thl2 * r2c
                     else:
-                        accept = s2 < theta2 * d2
-                leaf = tree.node_is_leaf[i]
-                if accept and not (leaf and tree.node_count[i] <= direct_leaf_max):
+                        r2c = 0.0
+                        for d in range(3):
+                            r2c += (cg[d] - nodef[i, F_COM + d]) ** 2
+                        far = rg2 < thl2 * r2c
+                    if far:
+                        if tiny:
+                            for j in range(j0, j1):
+                                local_add(gloc, smass[j], cg[0] - spos[j, 0], cg[1] - spos[j, 1],
+                                          cg[2] - spos[j, 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+                                nfar += 1
+                        else:
+                            qf = 1.0 if quadrupole else 0.0
+                            local_add(gloc, nodef[i, F_MASS], cg[0] - nodef[i, F_COM],
+                                      cg[1] - nodef[i, F_COM + 1], cg[2] - nodef[i, F_COM + 2],
+                                      qf * nodef[i, F_QUAD], qf * nodef[i, F_QUAD + 1],
+                                      qf * nodef[i, F_QUAD + 2], qf * nodef[i, F_QUAD + 3],
+                                      qf * nodef[i, F_QUAD + 4], qf * nodef[i, F_QUAD + 5])
+                            nfar += 1
+                        i = nodei[i, I_SKIP]
+                        continue
+                if accept and not tiny:
                     if nn >= ncap:
                         ncap *= 2
                         nbuf = _grow2(nbuf, ncap)
-                    nbuf[nn, 0] = nmass[i]
-                    nbuf[nn, 1] = ncom[i, 0]
-                    nbuf[nn, 2] = ncom[i, 1]
-                    nbuf[nn, 3] = ncom[i, 2]
+                    nbuf[nn, 0] = nodef[i, F_MASS]
+                    for d in range(3):
+                        nbuf[nn, 1 + d] = nodef[i, F_COM + d]
                     for q in range(6):
-                        nbuf[nn, 4 + q] = nquad[i, q]
+                        nbuf[nn, 4 + q] = nodef[i, F_QUAD + q]
                     nn += 1
-                    i = tree.node_skip[i]
+                    i = nodei[i, I_SKIP]
                 elif accept or leaf:
                     if nl >= lcap:
                         lcap *= 2
                         lbuf = _grow2(lbuf, lcap)
-                    lbuf[nl, 0] = tree.node_start[i]
-                    lbuf[nl, 1] = tree.node_start[i] + tree.node_count[i]
+                    lbuf[nl, 0] = j0
+                    lbuf[nl, 1] = j1
                     lbuf[nl, 2] = 1 if soft else 0
                     nl += 1
-                    i = tree.node_skip[i]
+                    i = nodei[i, I_SKIP]
                 else:
-                    i += 1
+                    i += 1  # an internal node inside a kernel: open it
             npairs = 0
             for t in range(nl):
                 npairs += lbuf[t, 1] - lbuf[t, 0]
@@ -430,6 +595,13 @@ def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, us
                         ay[u] -= f * dy
                         az[u] -= f * dz
                         ph[u] += p
+            if nfar > 0:
+                for u in range(nt):
+                    p, gx, gy, gz = local_eval(gloc, tx[u] - cg[0], ty[u] - cg[1], tz[u] - cg[2])
+                    ph[u] += p
+                    ax[u] += gx
+                    ay[u] += gy
+                    az[u] += gz
             for u in range(nt):
                 k = tslot[u]
                 out_acc[k, 0] = ax[u]
@@ -438,3 +610,4 @@ def walk_groups(tree, nmass, ncom, nquad, ndiag, nhmax, spos, smass, sh, szo, us
                 out_pot[k] = ph[u]
                 out_nint[k, 0] = nn
                 out_nint[k, 1] = npairs
+                out_nint[k, 2] = nfar
