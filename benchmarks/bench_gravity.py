@@ -67,8 +67,6 @@ def accuracy_table(args):
     print("| model | N | theta | theta_local | multipoles | median rel. err | 99th pct rel. err | "
           "interactions per target (nodes + pairs; + sources per group expansion) |")
     print("|---|---|---|---|---|---|---|---|")
-    import cloudsph.gravity as grav
-
     for n in args.n:
         for name, gen in (("uniform", uniform_sphere), ("Plummer", plummer)):
             pos = gen(n, rng)
@@ -89,8 +87,6 @@ def accuracy_table(args):
 
 def _counts():
     """'near nodes + pairs (+ far sources per group)' of the last cloudsph call."""
-    import cloudsph.gravity as grav
-
     nodes, pairs, far = grav.last_interaction_counts
     return f"{nodes:.0f} + {pairs:.0f}" + (f" (+ {far:.0f})" if far > 0 else "")
 
@@ -154,7 +150,7 @@ def summary(rows, threads):
                 steps = sorted(t)
                 growth = ", ".join(
                     f"{a:.0e}->{b:.0e} x{t[b] / t[a]:.1f} (N log N x{b * np.log2(b) / (a * np.log2(a)):.1f})"
-                    for a, b in zip(steps, steps[1:]))
+                    for a, b in zip(steps, steps[1:], strict=False))
                 print(f"  {code} theta {th:.2f}: " + ", ".join(f"N={n:.0e}: {v:.2f}" for n, v in norm.items())
                       + f"; time growth {growth}")
 

@@ -116,7 +116,8 @@ class GravitySection(_Section):
     relative_tolerance: PositiveFloat = Field(0.0025, description="GADGET-2 relative criterion alpha")
     leaf_size: Annotated[int, Field(ge=1, le=64)] = Field(8, description="maximum particles per tree leaf")
     theta_local: Annotated[float, Field(ge=0, lt=1)] = Field(
-        0.1, description="far-field expansion about each target group's centre for nodes beyond r_group / theta_local (0 = plain grouped Barnes-Hut; docs/numerics/gravity.md)")
+        0.1, description="far-field Taylor expansion per target group for nodes beyond "
+        "r_group / theta_local (0 = plain grouped Barnes-Hut; docs/numerics/gravity.md)")
 
 
 class TimestepSection(_Section):
