@@ -50,24 +50,20 @@ def test_initial_conditions_match_the_published_cloud():
 
 @pytest.mark.slow
 def test_boss_bodenheimer_forms_a_binary(tmp_path):
-    """The preset at N = 20 005 (documented in docs/numerics/sinks.md) forms a binary: two sinks of
-    comparable mass, one in each m = 2 fragment, on opposite sides of the rotation axis and more
-    than 2 R_sink apart, by 0.054 Myr = 1.58 t_ff. Measured (one thread, 472 s, 2126 steps): the
-    sinks form at 0.0492 Myr = 1.44 t_ff; at 0.054 Myr the binary is 0.0669 + 0.0674 Msun, 358 AU
-    apart, and a third sink (0.0697 Msun) sits in the bar at the centre (not a binary-only outcome;
-    the assertion is on the outermost pair)."""
+    """The preset at N = 20 005 (documented in docs/numerics/sinks.md) forms a binary and nothing
+    else by 0.056 Myr = 1.64 t_ff: exactly two sinks, on opposite sides of the rotation axis,
+    more than 2 R_sink apart, masses within 50 % of each other. The preset runs with the Balsara
+    switch; with constant-alpha viscosity a third sink forms in the bar at the centre (measured,
+    docs/numerics/sinks.md), and at N = 50 000 a single central sink forms first (not tested)."""
     out = tmp_path / "bb"
     assert main(["run", "boss-bodenheimer", "--out", str(out), "--no-progress",
-                 "--t-end-myr", "0.054", "--set", "output.snapshot_interval_myr=0.006"]) == 0
+                 "--t-end-myr", "0.056", "--set", "output.snapshot_interval_myr=0.008"]) == 0
     hist = read_sink_history(out / "sinks.csv")
     ids = np.unique(hist["sink_id"])
-    assert ids.size >= 2
+    assert ids.size == 2
     last = [np.flatnonzero(hist["sink_id"] == i)[-1] for i in ids]
     pos = np.array([[hist[c][k] for c in ("x_pc", "y_pc", "z_pc")] for k in last])
     mass = np.array([hist["mass_msun"][k] for k in last])
-    # the outermost pair: opposite sides of the rotation axis, more than 2 R_sink apart
-    sep = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
-    a, b = np.unravel_index(np.argmax(sep), sep.shape)
-    assert np.dot(pos[a, :2], pos[b, :2]) < 0
-    assert sep[a, b] > 2 * 4.0e-4
-    assert min(mass[a], mass[b]) > 0.01 and math.isclose(mass[a], mass[b], rel_tol=0.5)
+    assert np.dot(pos[0, :2], pos[1, :2]) < 0
+    assert np.linalg.norm(pos[0] - pos[1]) > 2 * 4.0e-4
+    assert min(mass) > 0.01 and math.isclose(mass[0], mass[1], rel_tol=0.5)

@@ -32,6 +32,12 @@ An accepted node contributes, with ``x = r_target - x_cm`` (its quadrupole ``Q``
 local-region radius ``r_0`` with ``r``; see docs/numerics/gravity.md). Accepted leaves with at
 most ``direct_leaf_max`` particles are summed particle by particle instead (exact and cheaper).
 
+Far field (``theta_local > 0``): an accepted node whose centre of mass is farther than
+``r_g / theta_local`` from the centre ``c_g`` of the group's box (``r_g`` = half its diagonal) is
+not evaluated per target; its field is added once to a third-order Taylor expansion about
+``c_g`` (``local_add``), which each target evaluates at its offset (``local_eval``). The
+truncation error is of relative order ``theta_local^3`` (docs/numerics/gravity.md, §5).
+
 Opened leaves are summed directly with kernel softening (softening.py), pair softening
 
 * ``"mean"`` (thesis): ``phi(r, h_ij)`` with ``h_ij = (h_i + h_j) / 2``;
