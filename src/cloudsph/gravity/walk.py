@@ -236,19 +236,19 @@ def local_eval(G, dx, dy, dz):
 
 
 # Packed node records for the walk, one row per node. The opening test of a visit reads only the
-# first five fields (one cache line), instead of one cache line per array.
+# first five fields (40 bytes), instead of one cache line per array.
 F_COM, F_DIAG2, F_LEAF, F_HMAX, F_LO, F_HI, F_MASS, F_QUAD = 0, 3, 4, 5, 6, 9, 12, 13
-NODE_FIELDS = 20
-I_START, I_COUNT, I_SKIP, I_LEAF = 0, 1, 2, 3
+NODE_FIELDS = 20  # 19 used, one of padding (160-byte rows)
+I_START, I_COUNT, I_SKIP = 0, 1, 2
 
 
 @njit(cache=True, fastmath=False)
 def pack_nodes(tree, nmass, ncom, nquad, ndiag, nhmax):
     """Float records (com, diag^2, is_leaf, h_max, lo, hi, mass, quadrupole; the F_* columns) and
-    int records (start, count, skip, is_leaf) of every node, in the tree's depth-first order."""
+    int records (start, count, skip) of every node, in the tree's depth-first order."""
     m = tree.node_start.shape[0]
     nodef = np.zeros((m, NODE_FIELDS))
-    nodei = np.empty((m, 4), dtype=np.int64)
+    nodei = np.empty((m, 3), dtype=np.int64)
     for i in range(m):
         for d in range(3):
             nodef[i, F_LO + d] = tree.node_lo[i, d]
@@ -263,7 +263,6 @@ def pack_nodes(tree, nmass, ncom, nquad, ndiag, nhmax):
         nodei[i, I_START] = tree.node_start[i]
         nodei[i, I_COUNT] = tree.node_count[i]
         nodei[i, I_SKIP] = tree.node_skip[i]
-        nodei[i, I_LEAF] = 1 if tree.node_is_leaf[i] else 0
     return nodef, nodei
 
 
