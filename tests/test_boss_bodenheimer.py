@@ -52,9 +52,10 @@ def test_initial_conditions_match_the_published_cloud():
 def test_boss_bodenheimer_forms_a_binary(tmp_path):
     """The preset at N = 20 005 (documented in docs/numerics/sinks.md) forms a binary and nothing
     else by 0.056 Myr = 1.64 t_ff: exactly two sinks, on opposite sides of the rotation axis,
-    more than 2 R_sink apart, masses within 50 % of each other. The preset runs with the Balsara
-    switch; with constant-alpha viscosity a third sink forms in the bar at the centre (measured,
-    docs/numerics/sinks.md), and at N = 50 000 a single central sink forms first (not tested)."""
+    more than 2 R_sink apart, masses within 50 % of each other. Preset: Balsara switch, rho_sink =
+    1e-13 g/cm^3, R_sink = 82 AU. Measured (docs/numerics/sinks.md): 0.139 + 0.084 Msun, 290 AU
+    apart, from 0.0503 Myr; the same set-up at 30 000 and 50 000 particles also gives exactly two
+    (not run here); with constant-alpha viscosity one central sink forms instead."""
     out = tmp_path / "bb"
     assert main(["run", "boss-bodenheimer", "--out", str(out), "--no-progress",
                  "--t-end-myr", "0.056", "--set", "output.snapshot_interval_myr=0.008"]) == 0
