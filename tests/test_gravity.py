@@ -4,7 +4,6 @@ import numba
 import numpy as np
 import pytest
 from scipy.integrate import quad
-from scipy.spatial import cKDTree
 
 from cloudsph.errors import InputError
 from cloudsph.gravity import accelerations, direct_accelerations, potential_energy
@@ -15,6 +14,7 @@ from cloudsph.gravity.softening import (
     potential_kernel,
 )
 from cloudsph.sph.kernel import kernel_f, kernel_w
+from gravity_cases import adaptive_h, plummer, rel_err, uniform_sphere
 
 # ---------------------------------------------------------------- helpers
 
@@ -29,29 +29,6 @@ def m4(r, h):
 def enclosed(r, h):
     """4 pi int_0^r W r'^2 dr' by quadrature: the kernel mass inside r."""
     return quad(lambda x: 4 * np.pi * x * x * m4(x, h), 0, r, points=[h, 2 * h], limit=200)[0]
-
-
-def plummer(n, rng, rmax=30.0):
-    umax = rmax**3 / (1.0 + rmax**2) ** 1.5
-    u = rng.random(n) * umax
-    r = 1.0 / np.sqrt(u ** (-2.0 / 3.0) - 1.0)
-    v = rng.normal(size=(n, 3))
-    return r[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
-
-
-def uniform_sphere(n, rng):
-    r = rng.random(n) ** (1 / 3)
-    v = rng.normal(size=(n, 3))
-    return r[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
-
-
-def adaptive_h(pos, k=50):
-    d, _ = cKDTree(pos).query(pos, k=k + 1)
-    return 0.5 * d[:, k]
-
-
-def rel_err(a, ref):
-    return np.linalg.norm(a - ref, axis=1) / np.linalg.norm(ref, axis=1)
 
 
 # ---------------------------------------------------------------- softening kernels (§3.2.3)

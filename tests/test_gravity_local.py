@@ -8,11 +8,11 @@ effect on the tree forces (accuracy kept, far-field path really taken).
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 import cloudsph.gravity as grav
 from cloudsph.gravity import accelerations, direct_accelerations
 from cloudsph.gravity.walk import local_add, local_eval
+from gravity_cases import adaptive_h, plummer, rel_err
 
 
 def multipole_field(mass, q6, x):
@@ -84,13 +84,6 @@ def test_local_expansion_sums_sources():
     np.testing.assert_allclose([ax, ay, az], f1[1] + f2[1], rtol=3e-6)
 
 
-def _plummer(n, rng, rmax=30.0):
-    umax = rmax**3 / (1.0 + rmax**2) ** 1.5
-    r = 1.0 / np.sqrt((rng.random(n) * umax) ** (-2.0 / 3.0) - 1.0)
-    v = rng.normal(size=(n, 3))
-    return r[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
-
-
 def test_tree_with_local_expansion_keeps_its_accuracy():
     """N = 2e4 Plummer sphere, theta = 0.45 with quadrupoles: the default theta_local takes a
     large part of the far field into the group expansions and leaves the 99th-percentile error
@@ -99,10 +92,9 @@ def test_tree_with_local_expansion_keeps_its_accuracy():
     The far-field path is really taken (sources counted in the expansions)."""
     rng = np.random.default_rng(9)
     n = 20_000
-    pos = _plummer(n, rng)
+    pos = plummer(n, rng)
     m = np.full(n, 1.0 / n)
-    d, _ = cKDTree(pos).query(pos, k=51)
-    h = 0.5 * d[:, 50]
+    h = adaptive_h(pos)
     sel = rng.choice(n, size=1500, replace=False)
     ref, pref = direct_accelerations(pos, m, h, targets=sel)
     p99 = {}
@@ -110,8 +102,7 @@ def test_tree_with_local_expansion_keeps_its_accuracy():
     for thl in (0.0, grav.THETA_LOCAL, 0.3):
         a, p = accelerations(pos, m, h, theta=0.45, theta_local=thl)
         far[thl] = grav.last_interaction_counts[2]
-        p99[thl] = np.percentile(np.linalg.norm(a[sel] - ref, axis=1)
-                                 / np.linalg.norm(ref, axis=1), 99)
+        p99[thl] = np.percentile(rel_err(a[sel], ref), 99)
         assert np.percentile(np.abs(p[sel] / pref - 1), 99) < p99[thl]
         ma = m[:, None] * a
         assert np.linalg.norm(ma.sum(0)) / np.linalg.norm(ma, axis=1).sum() < 1e-3

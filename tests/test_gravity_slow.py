@@ -2,42 +2,27 @@
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from cloudsph.gravity import accelerations, direct_accelerations
+from gravity_cases import adaptive_h, plummer, rel_err, uniform_sphere
 
 pytestmark = pytest.mark.slow
 
 
-def _plummer(n, rng, rmax=30.0):
-    umax = rmax**3 / (1.0 + rmax**2) ** 1.5
-    r = 1.0 / np.sqrt((rng.random(n) * umax) ** (-2.0 / 3.0) - 1.0)
-    v = rng.normal(size=(n, 3))
-    return r[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
-
-
-def _uniform(n, rng):
-    r = rng.random(n) ** (1 / 3)
-    v = rng.normal(size=(n, 3))
-    return r[:, None] * v / np.linalg.norm(v, axis=1)[:, None]
-
-
-@pytest.mark.parametrize("gen", [_plummer, _uniform])
+@pytest.mark.parametrize("gen", [plummer, uniform_sphere])
 def test_force_errors_1e5(gen):
     rng = np.random.default_rng(21)
     n = 100_000
     pos = gen(n, rng)
     m = np.full(n, 1.0 / n)
-    d, _ = cKDTree(pos).query(pos, k=51)
-    h = 0.5 * d[:, 50]
+    h = adaptive_h(pos)
     sel = rng.choice(n, size=2000, replace=False)
     ref, _ = direct_accelerations(pos, m, h, targets=sel)
     p99 = {}
     for th in (0.3, 0.45, 0.6, 0.8):
         for qp in (False, True):
             a, _ = accelerations(pos, m, h, theta=th, quadrupole=qp)
-            e = np.linalg.norm(a[sel] - ref, axis=1) / np.linalg.norm(ref, axis=1)
-            p99[th, qp] = np.percentile(e, 99)
+            p99[th, qp] = np.percentile(rel_err(a[sel], ref), 99)
             if th == 0.45 and qp:
                 ma = m[:, None] * a
                 assert np.linalg.norm(ma.sum(0)) / np.linalg.norm(ma, axis=1).sum() < 1e-3
