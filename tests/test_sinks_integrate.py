@@ -124,7 +124,7 @@ def test_cold_uniform_sphere_forms_one_central_sink():
     assert sst.n_accreted == n - gas.n
     # every per-particle integrator array was compacted with the gas
     for name, value in st.arrays().items():
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and not name.startswith("tree_gone"):
             assert value.shape[0] == gas.n, name
 
 
@@ -201,8 +201,11 @@ def test_compact_removes_the_same_particles_from_every_array():
     assert np.array_equal(gas.ids, ids) and np.array_equal(st.acceleration, acc)
     assert np.array_equal(st.level, level)
     for name, value in st.arrays().items():
-        if isinstance(value, np.ndarray):
+        if isinstance(value, np.ndarray) and not name.startswith("tree_gone"):
             assert value.shape[0] == gas.n and value.flags.c_contiguous, name
+    # the kept trees remember the removed particles (their rebuild numbers and positions)
+    assert np.array_equal(st.tree_gone_index, [0, 5, keep.size - 1])
+    assert st.tree_gone_positions.shape == (3, 3)
 
 
 def test_sink_state_round_trip_and_restart_bitwise():

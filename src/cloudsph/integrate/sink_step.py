@@ -92,7 +92,7 @@ import numpy as np
 
 from cloudsph.boundaries import wrap_positions
 from cloudsph.errors import InputError, NotImplementedPhysicsError, SimulationError
-from cloudsph.integrate import stepper
+from cloudsph.integrate import step_tree, stepper
 from cloudsph.integrate.stepper import GravityCallback, HydroParams, IntegratorState
 from cloudsph.integrate.timestep import levels_for
 from cloudsph.sinks.accretion import accrete, relative
@@ -281,7 +281,8 @@ def _assign_sinks(dst: SinkParticles, src: SinkParticles) -> None:
 
 def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
     """Remove the gas particles with ``keep == False`` from ``gas`` and from every per-particle
-    array of ``st``, in place and in order (one boolean mask for all arrays)."""
+    array of ``st``, in place and in order (one boolean mask for all arrays); the kept trees
+    lose them too (:func:`cloudsph.integrate.step_tree.remove_particles`: pruned, no rebuild)."""
     n = gas.n
     keep = np.asarray(keep, dtype=bool)
     if keep.shape != (n,):
@@ -290,7 +291,10 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
         return
     for f in fields(GasParticles):
         setattr(gas, f.name, np.ascontiguousarray(getattr(gas, f.name)[keep]))
+    step_tree.remove_particles(st, keep)  # the kept trees are pruned, not rebuilt
     for f in fields(IntegratorState):
+        if f.name in step_tree.STATE_FIELDS:
+            continue
         v = getattr(st, f.name)
         if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
             setattr(st, f.name, np.ascontiguousarray(v[keep]))

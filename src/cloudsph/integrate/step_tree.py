@@ -39,12 +39,27 @@ gravity tree's particle order), so one tree is refreshed per step and the positi
 into tree order once (:func:`shared_trees`; the copy serves the refresh, the hydro passes and the
 gravity solver).
 
+Removed particles (sink creation and accretion): the kept trees survive. The particles of a
+rebuild are numbered 0..N_b-1 in their order then (the gas order, which removal keeps); a removal
+records the numbers and the rebuild positions of the removed particles
+(``tree_gone_index``, ``tree_gone_positions``) and the trees over all particles are **pruned**
+(:func:`prune_tree`): the removed particles leave ``order``, every node keeps the rest of its
+particles (``node_start``/``node_count`` recounted), nodes left empty are dropped with their
+subtrees (``node_skip`` remapped). The pruned tree is a deterministic function of the tree of the
+rebuild and the removed set, not of the sequence of removals, so it is the same after one removal
+of k particles or k removals of one; the trees of the rebuild are kept next to the pruned ones and
+every removal prunes them again, O(N + M), instead of building anew, O(N log N). Boxes are
+refreshed as on every kept step; an internal node may now hold no more than a leaf's particles
+(a fresh build would make it a leaf): the walks descend one level further, the sums are exact.
+
 Restarts stay bitwise: the positions of the last rebuild, the work W and the age are part of the
 :class:`~cloudsph.integrate.stepper.IntegratorState` (``tree_positions``, ``tree_work``,
-``tree_age``), and the topology is a deterministic function of them (``build_octree`` of
-``tree_positions``); the built trees themselves are a cache keyed by the identity of the
-``tree_positions`` array, rebuilt from it on a miss (a resumed run, a copied state, or after
-accretion removed particles, which compacts ``tree_positions`` with every other array).
+``tree_age``, with the removed particles' ``tree_gone_index`` / ``tree_gone_positions``), and
+the topology is a deterministic function of them (``build_octree`` of the rebuild's positions,
+``tree_positions`` with the removed rows put back, then pruned); the built trees themselves are
+a cache keyed by the identity of the ``tree_positions`` array, rebuilt from it on a miss (a
+resumed run, a copied state). ``tree_positions`` holds the rows of the particles still present
+(removal compacts it with every other array), so the displacement criterion reads it directly.
 """
 
 from __future__ import annotations
@@ -59,6 +74,138 @@ from cloudsph.tree.octree import Octree, build_octree
 
 #: cache: id(tree_positions array) -> (weakref to it, {key: Octree}); see the module docstring
 _CACHE: dict[int, tuple] = {}
+
+#: the :class:`IntegratorState` fields of the kept trees that removal handles itself (they are
+#: not per-particle arrays of the current particles: ``tree_gone_*`` have a row per removed one)
+STATE_FIELDS = ("tree_positions", "tree_gone_index", "tree_gone_positions")
+
+#: cache-entry key of the rebuild's trees when particles were removed since (:class:`_Base`)
+_BASE = "_base"
+
+#: tree keys over all particles (pruned on removal); other keys (the gravity tree over the
+#: cloud subset when there are ICM particles) are built from the compacted anchor on a miss
+_PRUNED_KINDS = ("hydro", "gravity")
+
+
+class _Base:
+    """The trees of the last rebuild over all its particles (``trees``, built on demand from
+    ``anchor``, the rebuild's positions) and ``current``, the current index of every rebuild
+    particle (-1: removed)."""
+
+    __slots__ = ("trees", "anchor", "current")
+
+    def __init__(self, trees: dict, anchor: np.ndarray, current: np.ndarray):
+        self.trees, self.anchor, self.current = trees, anchor, current
+
+
+def _current_of_build(n_build: int, gone: np.ndarray) -> np.ndarray:
+    """int64[n_build]: the current index of every particle of the rebuild (-1 when removed;
+    removal keeps the order, so the others are numbered in turn)."""
+    present = np.ones(n_build, dtype=bool)
+    present[gone] = False
+    cur = np.full(n_build, -1, dtype=np.int64)
+    cur[present] = np.arange(n_build - gone.size, dtype=np.int64)
+    return cur
+
+
+@njit(cache=True, fastmath=False)
+def _prune(order, node_start, node_count, current):
+    """New order (current indices of the present particles, tree order kept), the prefix count
+    of present particles before every slot, and the pre-order indices of the non-empty nodes."""
+    nb = order.shape[0]
+    before = np.empty(nb + 1, dtype=np.int64)
+    new_order = np.empty(nb, dtype=np.int64)
+    j = 0
+    for k in range(nb):
+        before[k] = j
+        c = current[order[k]]
+        if c >= 0:
+            new_order[j] = c
+            j += 1
+    before[nb] = j
+    m = node_start.shape[0]
+    keep = np.empty(m, dtype=np.int64)
+    nk = 0
+    for i in range(m):
+        if before[node_start[i] + node_count[i]] > before[node_start[i]]:
+            keep[nk] = i
+            nk += 1
+    return new_order[:j].copy(), before, keep[:nk].copy()
+
+
+def prune_tree(tree: Octree, current: np.ndarray) -> Octree:
+    """The tree without the particles whose ``current`` index is -1 (module docstring): the
+    others renumbered to ``current``, in the same tree order; empty nodes dropped. A node's
+    subtree loses only removed particles, so an empty node's whole subtree is empty and the
+    kept nodes keep their pre-order and parent/child relations; ``node_skip`` points to the
+    first kept node at or after the old one. Boxes and cells are those of ``tree`` (refresh
+    them). Every particle present: ``tree`` itself."""
+    current = np.asarray(current, dtype=np.int64)
+    if current.shape != tree.order.shape:
+        raise ValueError(f"current: got shape {current.shape}; allowed: {tree.order.shape}")
+    if bool(np.all(current >= 0)):
+        return tree
+    order, before, nmap = _prune(tree.order, tree.node_start, tree.node_count, current)
+    start = before[tree.node_start[nmap]]
+    count = before[tree.node_start[nmap] + tree.node_count[nmap]] - start
+    skip = np.searchsorted(nmap, tree.node_skip[nmap]).astype(np.int64)
+    return Octree(order, start, count, tree.node_is_leaf[nmap].copy(), skip,
+                  tree.node_lo[nmap], tree.node_hi[nmap], tree.node_center[nmap],
+                  tree.node_size[nmap])
+
+
+def _lookup(anchor: np.ndarray):
+    hit = _CACHE.get(id(anchor))
+    if hit is not None and hit[0]() is anchor:
+        return hit[1]
+    return None
+
+
+def rebuild_positions(st) -> np.ndarray:
+    """The positions of the last rebuild of every particle then present: ``tree_positions``
+    with the removed rows (``tree_gone_index``, ``tree_gone_positions``) put back."""
+    gone = np.asarray(st.tree_gone_index, dtype=np.int64)
+    n_build = st.tree_positions.shape[0] + gone.size
+    full = np.empty((n_build, 3), dtype=np.float64)
+    present = np.ones(n_build, dtype=bool)
+    present[gone] = False
+    full[present] = st.tree_positions
+    full[gone] = st.tree_gone_positions
+    return full
+
+
+def remove_particles(st, keep: np.ndarray) -> None:
+    """Particles with ``keep == False`` leave the kept trees (module docstring): their rebuild
+    numbers and positions join ``st.tree_gone_*``, ``st.tree_positions`` is compacted, and the
+    cache entry of the new anchor keeps the rebuild's trees to prune. Call before the other
+    per-particle arrays are compacted; without a kept anchor for these particles, nothing."""
+    keep = np.asarray(keep, dtype=bool)
+    anchor = st.tree_positions
+    n = keep.shape[0]
+    if anchor.shape != (n, 3) or keep.all():
+        return
+    old = _lookup(anchor)
+    gone_old = np.asarray(st.tree_gone_index, dtype=np.int64)
+    n_build = n + gone_old.size
+    build_of_current = np.delete(np.arange(n_build, dtype=np.int64), gone_old)
+    idx = np.concatenate([gone_old, build_of_current[~keep]])
+    pos = np.concatenate([np.asarray(st.tree_gone_positions, dtype=np.float64).reshape(-1, 3),
+                          anchor[~keep]])
+    srt = np.argsort(idx, kind="stable")
+    st.tree_gone_index = np.ascontiguousarray(idx[srt])
+    st.tree_gone_positions = np.ascontiguousarray(pos[srt])
+    st.tree_positions = np.ascontiguousarray(anchor[keep])
+    if old is None:
+        return  # no trees built yet: a later miss builds and prunes them (as a restart does)
+    base = old.get(_BASE)
+    if base is None:  # the old entry's trees are the rebuild's own
+        trees = {k: v for k, v in old.items()
+                 if isinstance(k, tuple) and k[0] in _PRUNED_KINDS}
+        full = anchor
+    else:
+        trees, full = base.trees, base.anchor
+    entry = _entry(st.tree_positions)
+    entry[_BASE] = _Base(trees, full, _current_of_build(n_build, st.tree_gone_index))
 
 
 @njit(cache=True, fastmath=False)
@@ -179,15 +326,24 @@ def needs_rebuild(st, params, positions, h, n_active: int) -> bool:
 
 def step_trees(st, params, positions, h, n_active: int, rebuild: bool):
     """Begin the step's tree use: after a rebuild (``rebuild``) the anchor is the current
-    positions, else the work and age counters advance. Returns the cache entry of the anchor."""
+    positions (no particle removed since), else the work and age counters advance. Returns the
+    cache entry of the anchor (on a miss with removed particles, one that rebuilds the trees of
+    the last rebuild and prunes them, :func:`remove_particles`)."""
     if rebuild:
         st.tree_positions = np.array(positions, dtype=np.float64, copy=True)
+        st.tree_gone_index = np.zeros(0, dtype=np.int64)
+        st.tree_gone_positions = np.zeros((0, 3))
         st.tree_work = 0  # the rebuild step itself used a fresh tree
         st.tree_age = 0
     else:
         st.tree_work = int(st.tree_work) + int(n_active)
         st.tree_age = int(st.tree_age) + 1
-    return _entry(st.tree_positions)
+    entry = _entry(st.tree_positions)
+    gone = np.asarray(st.tree_gone_index)
+    if gone.size and _BASE not in entry:  # a resumed or copied state: the rebuild's trees anew
+        n_build = st.tree_positions.shape[0] + gone.size
+        entry[_BASE] = _Base({}, rebuild_positions(st), _current_of_build(n_build, gone))
+    return entry
 
 
 def kept_tree(entry: dict, key, anchor_positions, positions: np.ndarray, build,
@@ -199,10 +355,19 @@ def kept_tree(entry: dict, key, anchor_positions, positions: np.ndarray, build,
     then reads them sequentially, and the passes of the step and the gravity solver reuse them)."""
     tree = entry.get(key)
     if tree is None:
-        tree = build(anchor_positions())
-        entry[key] = tree
-        if fresh:
-            return tree, take(positions, tree.order)
+        base = entry.get(_BASE)
+        if base is not None and key[0] in _PRUNED_KINDS:  # particles removed since the rebuild
+            full = base.trees.get(key)
+            if full is None:
+                full = build(base.anchor)
+                base.trees[key] = full
+            tree = prune_tree(full, base.current)
+            entry[key] = tree
+        else:
+            tree = build(anchor_positions())
+            entry[key] = tree
+            if fresh:
+                return tree, take(positions, tree.order)
     spos = take(positions, tree.order)
     tree = refresh_bounds(tree, spos, in_tree_order=True)
     return tree, spos

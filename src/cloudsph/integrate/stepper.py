@@ -212,6 +212,10 @@ class IntegratorState:
     tree_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     tree_work: int = 0
     tree_age: int = 0
+    # particles removed since the rebuild (sink accretion): their numbers in the rebuild's order
+    # and their positions then (the kept trees are pruned, :func:`step_tree.remove_particles`)
+    tree_gone_index: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    tree_gone_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     # RK2 on block steps only (module docstring); None for the leapfrog
     rk2: RK2BlockState | None = None
 
@@ -372,7 +376,7 @@ def _add_gravity(gas, st, active, acc, gravity, extra_sources, entry=None, fresh
     elif build is not None and entry is not None:
         # the kept gravity tree over the cloud particles; extra sources (sinks) are then summed
         # directly by the solver (gravity.accelerations)
-        kw["tree"], kw["sorted_positions"] = step_tree.kept_tree(entry, ("gravity", build),
+        kw["tree"], kw["sorted_positions"] = step_tree.kept_tree(entry, ("gravity-cloud", build),
                                          lambda: np.ascontiguousarray(st.tree_positions[idx]),
                                          args[0], build, fresh)
     if getattr(gravity, "uses_old_accelerations", False) and st.n_force_evals > 0:
