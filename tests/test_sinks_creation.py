@@ -320,3 +320,64 @@ def test_no_sink_is_born_inside_another_sinks_accretion_radius():
     assert free.sinks.ids[0] == gas.ids[k]
     assert np.linalg.norm(free.sinks.position[0] - old.position[0]) == pytest.approx(
         0.72 * R_SINK, abs=0.01 * R_SINK)
+
+
+def _same_formation(a, b):
+    assert a.formed == b.formed and a.rejected == b.rejected
+    assert np.array_equal(a.keep, b.keep)
+    for f in ("position", "velocity", "mass", "spin", "ids"):
+        assert getattr(a.sinks, f).tobytes() == getattr(b.sinks, f).tobytes(), f
+
+
+def test_direct_group_search_gives_the_tree_search_result(monkeypatch):
+    """Few candidates: groups by direct passes over the gas; many: through an octree. Both give
+    the same groups, so the whole result is the same to the bit (two clumps, where the second
+    candidate of a clump is rejected or swallowed, and a clump across a periodic boundary)."""
+    from cloudsph.boundaries import Box, wrap
+    from cloudsph.sinks import creation
+
+    a, pa = clump(centre=(0.0, 0.0, 0.0), id0=0)
+    b, pb = clump(centre=(10 * R_SINK, 0.0, 0.0), id0=10_000, mass=1.5 * M_CLUMP, alpha=0.6)
+    gas = GasParticles(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                         ("position", "velocity", "mass", "smoothing_length", "density",
+                          "internal_energy", "kind", "ids")))
+    p = np.concatenate([pa, pb])
+    box = Box.periodic_cuboid((0.0, 0.0, 0.0), (0.1, 0.1, 0.1))
+    c, pc = clump()
+    acc_c, pot_c = forces(c)
+    c.position = wrap(c.position + np.array([0.1 - 0.3 * R_CLUMP, 0.05, 0.05]), box)
+    cases = [(gas, p, {}), (c, pc, dict(box=box, acc=acc_c, pot=pot_c))]
+    for g, pp, kw in cases:
+        ncand = int(np.count_nonzero(g.density > params().density))
+        assert ncand > 16  # the default takes the tree here
+        monkeypatch.setattr(creation, "DIRECT_SEARCH_CANDIDATES", 0)
+        tree = run(g, pp, params(), **kw)
+        monkeypatch.setattr(creation, "DIRECT_SEARCH_CANDIDATES", 10**9)
+        direct = run(g, pp, params(), **kw)
+        _same_formation(tree, direct)
+    assert tree.sinks.n == 1
+
+
+def test_first_failure_mode_forms_the_same_sinks():
+    """``first_failure=True`` (the integrator's mode) stops at the first failed check, cheap
+    ones first: the same sinks, groups and rejected candidates, each with one reason that the
+    full evaluation also reports; a callable pressure gives the array's result."""
+    a, pa = clump(centre=(0.0, 0.0, 0.0), id0=0)
+    b, pb = clump(centre=(10 * R_SINK, 0.0, 0.0), id0=10_000, mass=1.5 * M_CLUMP, alpha=0.6)
+    gas = GasParticles(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                         ("position", "velocity", "mass", "smoothing_length", "density",
+                          "internal_energy", "kind", "ids")))
+    p = np.concatenate([pa, pb])
+    full = run(gas, p, params())
+    fast = run(gas, lambda idx: p[idx], params(), first_failure=True)
+    assert full.sinks.n == 1 and len(full.rejected) > 10
+    assert full.formed == fast.formed and np.array_equal(full.keep, fast.keep)
+    for f in ("position", "velocity", "mass", "spin", "ids"):
+        assert getattr(full.sinks, f).tobytes() == getattr(fast.sinks, f).tobytes(), f
+    assert set(full.rejected) == set(fast.rejected)
+    for cid, reasons in fast.rejected.items():
+        assert len(reasons) == 1 and reasons[0] in full.rejected[cid]
+    # off-centre candidates of the rejected clump fail the potential minimum first
+    assert sum(r == ["potential_minimum"] for r in fast.rejected.values()) == len(fast.rejected) - 1
+    same = run(gas, lambda idx: p[idx], params())
+    assert same.rejected == full.rejected

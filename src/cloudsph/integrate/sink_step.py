@@ -89,6 +89,7 @@ import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+from numba import njit
 
 from cloudsph.boundaries import wrap_positions
 from cloudsph.errors import InputError, NotImplementedPhysicsError, SimulationError
@@ -279,31 +280,79 @@ def _assign_sinks(dst: SinkParticles, src: SinkParticles) -> None:
         setattr(dst, f.name, getattr(src, f.name))
 
 
+@njit(cache=True)
+def _compact_rows(a, keep):
+    """Move the rows with ``keep`` to the front of ``a`` (2-D, C order), in order, in place;
+    returns their number. Rows before the first removed one do not move."""
+    n = keep.shape[0]
+    j = 0
+    while j < n and keep[j]:
+        j += 1
+    for i in range(j + 1, n):
+        if keep[i]:
+            for k in range(a.shape[1]):
+                a[j, k] = a[i, k]
+            j += 1
+    return j
+
+
+def _compacted(arrays: list, keep: np.ndarray) -> list:
+    """The arrays without the rows ``~keep``: compacted in place and returned as views of their
+    leading rows (no allocation: a copy of 20 arrays of 30 000 rows cost 6-8 ms per accretion
+    event, the in-place move 1.3 ms), or as copies where an array cannot be moved in place (not
+    writeable, not C-contiguous, or sharing memory with another one)."""
+    m = int(np.count_nonzero(keep))
+    # memory ranges of the arrays: overlapping ones are copied, not moved
+    spans = sorted((a.__array_interface__["data"][0], a.nbytes, k) for k, a in enumerate(arrays))
+    shared = set()
+    end, last = -1, -1
+    for start, size, k in spans:
+        if start < end:
+            shared.update((k, last))
+        if start + size > end:
+            end, last = start + size, k
+    out = []
+    for k, a in enumerate(arrays):
+        if a.flags.writeable and a.flags.c_contiguous and k not in shared:
+            _compact_rows(a.reshape(a.shape[0], -1), keep)
+            out.append(a[:m])
+        else:
+            out.append(np.ascontiguousarray(a[keep]))
+    return out
+
+
 def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
     """Remove the gas particles with ``keep == False`` from ``gas`` and from every per-particle
-    array of ``st``, in place and in order (one boolean mask for all arrays); the kept trees
-    lose them too (:func:`cloudsph.integrate.step_tree.remove_particles`: pruned, no rebuild)."""
+    array of ``st``, in order (one mask for all arrays; the arrays are compacted in place and
+    become views of their leading rows, :func:`_compacted`); the kept trees lose them too
+    (:func:`cloudsph.integrate.step_tree.remove_particles`: pruned, no rebuild)."""
     n = gas.n
     keep = np.asarray(keep, dtype=bool)
     if keep.shape != (n,):
         raise InputError(f"keep: got shape {keep.shape}; allowed: {(n,)}")
     if keep.all():
         return
-    for f in fields(GasParticles):
-        setattr(gas, f.name, np.ascontiguousarray(getattr(gas, f.name)[keep]))
     step_tree.remove_particles(st, keep)  # the kept trees are pruned, not rebuilt
+    names = [(gas, f.name) for f in fields(GasParticles)]
     for f in fields(IntegratorState):
         if f.name in step_tree.STATE_FIELDS:
             continue
         v = getattr(st, f.name)
         if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
-            setattr(st, f.name, np.ascontiguousarray(v[keep]))
+            names.append((st, f.name))
+    for (obj, name), a in zip(names, _compacted([getattr(o, k) for o, k in names], keep),
+                              strict=True):
+        setattr(obj, name, a)
 
 
-def _predicted_energy(gas, st, params):
-    if eos_mod.is_barotropic(params.eos):
-        return gas.internal_energy
-    return gas.internal_energy + st.dudt * ((st.t_int - st.t_begin) * st.tick)
+def _group_pressure(gas, st, params, idx):
+    """EOS pressure of the particles ``idx`` at the current time (predicted u); elementwise,
+    so the same values as the pressure of all particles taken at ``idx``."""
+    u = None
+    if not eos_mod.is_barotropic(params.eos):
+        u = gas.internal_energy[idx] + st.dudt[idx] * ((st.t_int - st.t_begin[idx]) * st.tick)
+    pres, _ = eos_mod.pressure_and_sound_speed(gas.density[idx], u, params.eos)
+    return np.asarray(pres, dtype=np.float64)
 
 
 def _predicted_velocities_of(gas, st, idx):
@@ -352,12 +401,11 @@ def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorStat
         cand = np.zeros(gas.n, dtype=bool)
         cand[act] = True
         vel = stepper.predicted_velocities(gas, st)
-        pres, _ = eos_mod.pressure_and_sound_speed(
-            gas.density, None if eos_mod.is_barotropic(params.eos) else _predicted_energy(
-                gas, st, params), params.eos)
-        res = form_sinks(gas, sinks, sink_params, pressure=np.asarray(pres, dtype=np.float64),
+        res = form_sinks(gas, sinks, sink_params,
+                         pressure=lambda idx: _group_pressure(gas, st, params, idx),
                          acceleration=st.acceleration, potential=st.potential, div_v=None,
-                         velocity=vel, eligible=cloud, candidates=cand, box=box, time=st.time)
+                         velocity=vel, eligible=cloud, candidates=cand, box=box, time=st.time,
+                         first_failure=True)
         if res.formed:
             n_new = res.sinks.n - sinks.n
             _assign_sinks(sinks, res.sinks)

@@ -54,6 +54,13 @@ candidate passing all checks becomes a sink at the centre of mass of its group w
 mass, momentum and internal angular momentum (spin); the whole group is removed at once, and
 later candidates are checked against the new sinks too. Mass, momentum, centre of mass and total
 angular momentum (gas orbital + sink orbital + spin) are conserved to round-off.
+
+Group search: with at most :data:`DIRECT_SEARCH_CANDIDATES` candidates each group is found by a
+direct pass over the gas (:func:`cloudsph.sinks.near.ball_members`, O(N) per candidate, the
+arithmetic of the tree's ball search, ``|x_i - x_j|^2 < R_sink^2`` with the minimum image), else
+through an octree built over the gas (O(N log N) once). Both give the same set (sorted), so the
+result does not depend on the path; late in a run with sinks a few dense particles near the sinks
+are candidates at most block steps, and the build cost more than all the physics of such a step.
 """
 
 from __future__ import annotations
@@ -67,11 +74,16 @@ from cloudsph.boundaries import Box
 from cloudsph.errors import InputError
 from cloudsph.gravity.softening import potential_kernel
 from cloudsph.sinks.accretion import merge_into_sink, relative
+from cloudsph.sinks.near import ball_members
 from cloudsph.sinks.params import SinkParams
 from cloudsph.sph.kernel import kernel_f
 from cloudsph.state import GasParticles, SinkParticles
 from cloudsph.tree.neighbours import ball_neighbours
 from cloudsph.tree.octree import build_octree
+
+#: up to this many candidates the groups are found by direct passes over the gas (module
+#: docstring, "Group search"); an octree build costs about as much as 16 such passes at N = 36 000
+DIRECT_SEARCH_CANDIDATES = 16
 
 #: names of the checks, in the order they are applied (reasons reported by :func:`form_sinks`)
 CHECKS = ("density", "neighbours", "div_v", "alpha", "alpha_beta", "bound", "div_a",
@@ -280,10 +292,14 @@ class FormationResult:
 
 def evaluate_candidate(i, gas_pos, velocity, mass, h, density, pressure, acceleration, potential,
                        div_v, group, sink_pos, sink_radii, params: SinkParams, period=None,
-                       G=1.0):
+                       G=1.0, first_failure: bool = False):
     """All creation checks for candidate ``i`` with group ``group`` (indices, i included).
 
     Returns the list of failed check names (empty: the candidate forms a sink).
+    ``first_failure``: stop at the first failed check, the cheap ones first (density,
+    neighbours, separation, and the potential minimum when ``potential`` is given), and return
+    only its name; the candidate forms a sink exactly when it would with every check reported.
+    ``pressure`` may be a callable ``pressure(group) -> P[group]`` (evaluated only when needed).
     """
     failed = []
     if not density_check(density[i], params.density):
@@ -293,6 +309,21 @@ def evaluate_candidate(i, gas_pos, velocity, mass, h, density, pressure, acceler
     if not separation_check(gas_pos[i], h[i], sink_pos, sink_radii, params.min_separation_h,
                             period):
         failed.append("separation")
+    if first_failure:
+        if failed:
+            return failed[:1]
+        if (params.potential_minimum and potential is not None
+                and not potential_minimum_check(potential[group],
+                                                int(np.flatnonzero(group == i)[0]))):
+            return ["potential_minimum"]
+        rest = evaluate_candidate(i, gas_pos, velocity, mass, h, density, pressure, acceleration,
+                                  potential, div_v, group, sink_pos, sink_radii, params, period,
+                                  G)
+        return rest[:1]
+    if callable(pressure):
+        pressure_group = np.asarray(pressure(group), dtype=np.float64)
+    else:
+        pressure_group = pressure[group]
     x = relative(gas_pos[group], gas_pos[i], period)
     k = int(np.flatnonzero(group == i)[0])
     m = mass[group]
@@ -300,7 +331,7 @@ def evaluate_candidate(i, gas_pos, velocity, mass, h, density, pressure, acceler
         dv = sph_divergence(k, x, m, velocity[group], h[i], density[i])
     else:
         dv = float(div_v[i])
-    en = group_energies(x, velocity[group], m, h[group], pressure[group], density[group], G)
+    en = group_energies(x, velocity[group], m, h[group], pressure_group, density[group], G)
     c_div, c_alpha, c_ab = collapsing_check(dv, en, params.alpha_max, params.alpha_beta_max)
     if not c_div:
         failed.append("div_v")
@@ -327,14 +358,15 @@ def evaluate_candidate(i, gas_pos, velocity, mass, h, density, pressure, acceler
 def form_sinks(gas: GasParticles, sinks: SinkParticles, params: SinkParams, *, pressure,
                acceleration, potential=None, div_v=None, velocity=None, eligible=None,
                candidates=None, box: Box | None = None, time: float = 0.0,
-               G: float = 1.0) -> FormationResult:
+               G: float = 1.0, first_failure: bool = False) -> FormationResult:
     """Create the sinks that the current gas state allows (module docstring).
 
     Parameters
     ----------
     gas, sinks : the particles (not modified)
     params : :class:`SinkParams`
-    pressure : (N,) gas pressures (for E_therm = 3/2 sum m P / rho)
+    pressure : (N,) gas pressures (for E_therm = 3/2 sum m P / rho), or a callable
+        ``pressure(indices) -> P[indices]`` evaluated for the groups that need it
     acceleration : (N, 3) total gas accelerations (hydro + gravity) for div a
     potential : (N,) gravitational potential per unit mass (gas + sinks), for criterion 6; None:
         the group's own softened potential is used instead
@@ -347,15 +379,18 @@ def form_sinks(gas: GasParticles, sinks: SinkParticles, params: SinkParams, *, p
         ones, whose densities are current); they must also be eligible; None: all eligible
     box : periodic box (minimum-image separations; new sink positions wrapped); None: open
     time : current code time (the new sinks' formation_time)
+    first_failure : ``rejected`` lists only the first failed check of each candidate, the
+        cheap checks first (:func:`evaluate_candidate`); the sinks formed are the same. The
+        integrator uses it: late in a run the rejected candidates near the sinks are many.
 
     New sink ids are the ids of their candidate gas particles (unique and traceable).
     """
     n = gas.n
     vel = gas.velocity if velocity is None else np.asarray(velocity, dtype=np.float64)
-    pres = np.asarray(pressure, dtype=np.float64)
+    pres = pressure if callable(pressure) else np.asarray(pressure, dtype=np.float64)
     acc = np.asarray(acceleration, dtype=np.float64)
-    for name, a, shape in (("pressure", pres, (n,)), ("acceleration", acc, (n, 3)),
-                           ("velocity", vel, (n, 3))):
+    for name, a, shape in (("pressure", np.zeros(n) if callable(pres) else pres, (n,)),
+                           ("acceleration", acc, (n, 3)), ("velocity", vel, (n, 3))):
         if a.shape != shape:
             raise InputError(f"{name}: got shape {a.shape}; allowed: {shape}")
     pot = None if potential is None else np.asarray(potential, dtype=np.float64)
@@ -374,12 +409,18 @@ def form_sinks(gas: GasParticles, sinks: SinkParticles, params: SinkParams, *, p
         return result
     order = np.lexsort((gas.ids[cand], -gas.density[cand]))
     cand = cand[order]
-    tree = build_octree(np.ascontiguousarray(gas.position))
+    direct = cand.size <= DIRECT_SEARCH_CANDIDATES
+    tree = None if direct else build_octree(np.ascontiguousarray(gas.position))
     new = []  # (position, velocity, mass, spin, id)
     for i in cand:
         if not keep[i]:
             continue
-        _, nb = ball_neighbours(gas.position, gas.position[i], params.radius, box=box, tree=tree)
+        if direct:
+            nb = ball_members(gas.position, gas.position[i], params.radius,
+                              None if box is None else box.period_array())
+        else:
+            _, nb = ball_neighbours(gas.position, gas.position[i], params.radius, box=box,
+                                    tree=tree)
         group = np.sort(nb[elig[nb] & keep[nb]])
         if i not in group:  # pragma: no cover - the candidate is within 0 of itself
             group = np.sort(np.append(group, i))
@@ -387,7 +428,7 @@ def form_sinks(gas: GasParticles, sinks: SinkParticles, params: SinkParams, *, p
         sr = np.concatenate([out.radius, np.full(len(new), params.radius)])
         failed = evaluate_candidate(i, gas.position, vel, gas.mass, gas.smoothing_length,
                                     gas.density, pres, acc, pot, div_v, group, sp, sr, params,
-                                    period, G)
+                                    period, G, first_failure=first_failure)
         if failed:
             result.rejected[int(gas.ids[i])] = failed
             continue
