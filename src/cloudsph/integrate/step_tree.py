@@ -69,6 +69,7 @@ import weakref
 import numpy as np
 from numba import njit
 
+from cloudsph.errors import InputError
 from cloudsph.tree.neighbours import take
 from cloudsph.tree.octree import Octree, build_octree
 
@@ -142,7 +143,8 @@ def prune_tree(tree: Octree, current: np.ndarray) -> Octree:
     them). Every particle present: ``tree`` itself."""
     current = np.asarray(current, dtype=np.int64)
     if current.shape != tree.order.shape:
-        raise ValueError(f"current: got shape {current.shape}; allowed: {tree.order.shape}")
+        raise InputError(f"current: got shape {current.shape}; allowed: {tree.order.shape} "
+                         "(one entry per particle of the tree)")
     if bool(np.all(current >= 0)):
         return tree
     order, before, nmap = _prune(tree.order, tree.node_start, tree.node_count, current)

@@ -81,7 +81,8 @@ drift (inactive positions predicted on demand) would save one fused O(N) pass pe
 neighbour, tree-refresh and gravity kernel would then have to predict the positions it reads; the
 refreshed trees need all current positions anyway. The trees are kept across sub-steps and
 refreshed from the drifted positions (:mod:`cloudsph.integrate.step_tree`: the rebuild criterion,
-and the fields ``tree_positions``, ``tree_work``, ``tree_age`` that make restarts bitwise); with
+and the fields ``tree_positions``, ``tree_work``, ``tree_age``, ``tree_gone_*`` that make
+restarts bitwise; particles removed by accretion are pruned from the kept trees); with
 every particle self-gravitating the hydro tree is derived from the gravity tree (one tree per
 step), and the positions are copied into its order once per step for all passes. The C
 allocator keeps the step's work arrays between steps instead of handing their pages back
