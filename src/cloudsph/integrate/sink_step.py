@@ -1,6 +1,7 @@
-"""Sink particles in the block-step KDK integrator (thesis §4.2.4; Bate, Bonnell & Price 1995).
+"""Sink particles in the block-step integrator (thesis §4.2.4; Bate, Bonnell & Price 1995).
 
-The gas is advanced by :func:`cloudsph.integrate.stepper.step` itself; this module is the sink
+The gas is advanced by :func:`cloudsph.integrate.stepper.step` itself (the KDK leapfrog, or the
+midpoint RK2 on block steps through the same extension points); this module is the sink
 physics plugged into it as a :class:`SinkExtension` (the stepper's extension points: the sinks'
 next block time, their drift, the sinks as extra gravitating sources, and the post-kick hook with
 the sink kick, creation, accretion and sink levels). With no sinks and no gas above rho_sink the
@@ -294,6 +295,11 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
         v = getattr(st, f.name)
         if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
             setattr(st, f.name, np.ascontiguousarray(v[keep]))
+    rk = st.rk2  # RK2 on block steps: the per-particle midpoint state
+    if rk is not None and rk.phase.shape[0] == n:
+        st.rk2 = stepper.RK2BlockState(np.ascontiguousarray(rk.phase[keep]),
+                                       np.ascontiguousarray(rk.acc_mid[keep]),
+                                       np.ascontiguousarray(rk.dudt_mid[keep]))
 
 
 def _predicted_energy(gas, st, params):
@@ -423,10 +429,10 @@ def init_state(gas: GasParticles, sinks: SinkParticles, params: HydroParams,
 
 
 def _check(params: HydroParams, gravity):
-    if params.integrator != "kdk":
+    if params.integrator == "rk2" and not params.timestep.block:
         raise NotImplementedPhysicsError(
-            f"integrator: {params.integrator!r} with sink particles is not implemented; use "
-            "integrator='kdk'")
+            "integrator: 'rk2' on global steps with sink particles is not implemented; allowed: "
+            "timestep.block = true (RK2 on block steps) or integrator = 'kdk'")
     if gravity is None:
         raise InputError("sinks: got sink particles without self-gravity; allowed: a gravity "
                          "callback (gravity.enabled = true)")

@@ -50,7 +50,11 @@ new levels. A particle is never woken mid-step (the limiter bounds new levels on
 are cut at an end time only while their midpoint is ahead and on the grid. Convergence:
 tests/test_integrate_rk2_block.py (second order on a block hierarchy; with SPH pressure forces
 the measured order on mixed levels is lower, ~1.3, than on one level, ~1.9, because the
-densities and h of inactive neighbours are those of their last evaluation).
+densities and h of inactive neighbours are those of their last evaluation). The block RK2 takes
+the same :class:`StepExtension` as :func:`step` (sinks: :mod:`cloudsph.integrate.sink_step`): the
+block time is bounded by the extension's next time, its bodies drift after the gas and are extra
+sources of every evaluation, and its post-kick hook runs after the ending steps' correctors and
+new levels with the midpoints and ends as the active set (tests/test_integrate_rk2_sinks.py).
 
 Gravity: an optional callback ``gravity(positions, masses, h, active_mask) -> (acc, pot)`` over
 the self-gravitating particles only (``kind == KIND_CLOUD``; ICM particles neither feel nor
@@ -632,12 +636,13 @@ def step(gas: GasParticles, st: IntegratorState, params: HydroParams, t_stop_int
     closing kick of the active gas, new levels, limiter wake-ups, then the post-kick hook."""
     tune_allocator()  # once per process: the step's work arrays reused, not re-faulted
     if params.integrator == "rk2":
-        if extension is not None:
-            raise NotImplementedPhysicsError(
-                "integrator: 'rk2' with extra bodies (sinks) is not implemented; use "
-                "integrator='kdk'")
         if params.timestep.block:
-            _step_rk2_block(gas, st, params, t_stop_int, gravity)
+            _step_rk2_block(gas, st, params, t_stop_int, gravity, extension)
+        elif extension is not None:
+            raise NotImplementedPhysicsError(
+                "integrator: 'rk2' on global steps with extra bodies (sinks) is not "
+                "implemented; allowed: timestep.block = true (RK2 on block steps) or "
+                "integrator = 'kdk'")
         else:
             _step_rk2(gas, st, params, t_stop_int, gravity)
         return
@@ -776,16 +781,29 @@ def _cut_rk2(st, idx, t_stop):
     st.t_end[idx] = t_stop
 
 
-def _rk2_next_time(st, phase):
+def _rk2_next_time(st, phase, extension=None):
     """Earliest block time of the block RK2: the midpoint of a step before its midpoint
-    evaluation, else its end."""
-    mid = st.t_begin + (st.t_end - st.t_begin) // 2
-    return int(np.where(phase == 0, mid, st.t_end).min())
+    evaluation, else its end; or the extension's next time when that is earlier."""
+    t_gas = _NO_TIME
+    if phase.shape[0]:
+        mid = st.t_begin + (st.t_end - st.t_begin) // 2
+        t_gas = int(np.where(phase == 0, mid, st.t_end).min())
+    t_ext = extension.next_time(st) if extension is not None else None
+    t_next = t_gas if t_ext is None else min(t_gas, int(t_ext))
+    if t_next == _NO_TIME:
+        raise InputError("step: got no gas particles and no other bodies; allowed: at least one "
+                         "particle")
+    return t_next
 
 
-def _step_rk2_block(gas, st, params, t_stop_int, gravity):
+def _step_rk2_block(gas, st, params, t_stop_int, gravity, extension=None):
     """Midpoint RK2 on block steps (thesis §3.4.2-3.4.3; module docstring, "RK2 on block
-    steps"): every particle is evaluated at the midpoint and at the end of its own step."""
+    steps"): every particle is evaluated at the midpoint and at the end of its own step. The
+    ``extension``'s bodies (sinks) plug in at the same points as in :func:`step`: the block time
+    is also bounded by their next time, they drift after the gas, they are extra gravitating
+    sources of the gas evaluations, and the post-kick hook runs after the ending steps' correctors
+    and new levels, with every particle evaluated at this block time (midpoints and ends) as
+    ``active``."""
     n = gas.n
     if st.rk2 is None or st.rk2.phase.shape != (n,):
         st.rk2 = RK2BlockState.zeros(n)
@@ -797,11 +815,14 @@ def _step_rk2_block(gas, st, params, t_stop_int, gravity):
                               config_keys=("timestep.spare_levels",), advice="more spare levels")
     tick = st.tick
     barotropic = eos_mod.is_barotropic(params.eos)
-    t_next = _rk2_next_time(st, rk.phase)
+    t_next = _rk2_next_time(st, rk.phase, extension)
     if t_next > t_stop_int:
         raise InputError(f"t_stop: got {t_stop_int} ticks before the next block time {t_next}")
+    dt = (t_next - st.t_int) * tick
     drift_quadratic(gas.position, gas.velocity, st.acceleration, st.t_begin, st.t_int, t_next,
                     tick)
+    if extension is not None:
+        extension.drift(st, params, dt)
     if params.box.any_periodic:
         wrap_positions(gas.position, params.box.lo_array(), params.box.period_array())
     st.t_int = t_next
@@ -816,23 +837,27 @@ def _step_rk2_block(gas, st, params, t_stop_int, gravity):
         _check_energy(gas, st, ends)
     st.t_begin[ends] = t_next  # their predictions now start from the corrected values
     active = np.sort(np.concatenate([mids, ends]))
-    vpred, upred = predict(gas.velocity, st.acceleration, gas.internal_energy, st.dudt,
-                           st.t_begin, t_next, tick, not barotropic)
-    if barotropic:
-        upred = gas.internal_energy
-    d = derivatives(gas, st, params, active, vpred, upred, gravity)
-    # midpoints: a_{n+1/2} from the predicted state (eqs. 3.52-3.53 as corrected)
-    rk.acc_mid[mids] = d.acceleration[mids]
-    if not barotropic:
-        rk.dudt_mid[mids] = d.dudt[mids]
-    rk.phase[mids] = 1
-    if ends.size:
+    if active.size:
+        vpred, upred = predict(gas.velocity, st.acceleration, gas.internal_energy, st.dudt,
+                               st.t_begin, t_next, tick, not barotropic)
+        if barotropic:
+            upred = gas.internal_energy
+        d = derivatives(gas, st, params, active, vpred, upred, gravity,
+                        None if extension is None else extension.sources())
+        # midpoints: a_{n+1/2} from the predicted state (eqs. 3.52-3.53 as corrected)
+        rk.acc_mid[mids] = d.acceleration[mids]
         if not barotropic:
-            st.dudt[ends] = d.dudt[ends]
-        # a particle is never woken mid-step (its midpoint has passed); the limiter still
-        # bounds the new levels against the neighbours' current ones
-        _end_of_step(gas, st, params, ends, d, span_end, t_stop_int)
-        rk.phase[ends] = 0
+            rk.dudt_mid[mids] = d.dudt[mids]
+        rk.phase[mids] = 1
+        if ends.size:
+            if not barotropic:
+                st.dudt[ends] = d.dudt[ends]
+            # a particle is never woken mid-step (its midpoint has passed); the limiter still
+            # bounds the new levels against the neighbours' current ones
+            _end_of_step(gas, st, params, ends, d, span_end, t_stop_int)
+            rk.phase[ends] = 0
+    if extension is not None:
+        extension.after_kick(gas, st, params, active, dt, t_stop_int)
     st.n_steps += 1
 
 
