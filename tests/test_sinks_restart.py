@@ -39,13 +39,19 @@ SINK_OPTIONS = SUBCYCLED + ["--set", "sinks.inner_fraction=0.5",
                             "--set", 'sinks.bound_to="group"']
 
 
-@pytest.mark.parametrize("extra", [[], SUBCYCLED, SINK_OPTIONS],
-                         ids=["default", "subcycled", "options"])
-def test_boss_bodenheimer_with_sinks_resumes_bitwise(tmp_path, extra):
+#: the midpoint RK2 on block steps (its midpoint state: phase, acc_mid, dudt_mid in the
+#: checkpoint); its steps cannot be cut off the dt_max grid, so the run ends at 0.06 Myr
+RK2 = ["--set", 'timestep.integrator="rk2"', "--t-end-myr", "0.06"]
+
+
+@pytest.mark.parametrize("extra, n_sinks", [([], 1), (SUBCYCLED, 1), (SINK_OPTIONS, 1), (RK2, 2)],
+                         ids=["default", "subcycled", "options", "rk2"])
+def test_boss_bodenheimer_with_sinks_resumes_bitwise(tmp_path, extra, n_sinks):
+    """n_sinks: one by 0.052 Myr; by 0.06 Myr (the RK2 run) the second of the pair has formed."""
     ref = tmp_path / "ref"
     assert main(["run", "boss-bodenheimer", "--out", str(ref), *ARGS, *extra]) == 0
     history = read_sink_history(ref / "sinks.csv")
-    assert len(set(history["sink_id"])) == 1 and len(history["t_myr"]) > 5
+    assert len(set(history["sink_id"])) == n_sinks and len(history["t_myr"]) > 5
     # resume from the first checkpoint after the sink formed (sinks.csv has rows by then)
     checkpoints = sorted(list_checkpoints(ref))
     after = [p for p in checkpoints if read_checkpoint(p).state.sinks.n > 0]
