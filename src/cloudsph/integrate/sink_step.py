@@ -1,6 +1,7 @@
-"""Sink particles in the block-step KDK integrator (thesis §4.2.4; Bate, Bonnell & Price 1995).
+"""Sink particles in the block-step integrator (thesis §4.2.4; Bate, Bonnell & Price 1995).
 
-The gas is advanced by :func:`cloudsph.integrate.stepper.step` itself; this module is the sink
+The gas is advanced by :func:`cloudsph.integrate.stepper.step` itself (the KDK leapfrog, or the
+midpoint RK2 on block steps through the same extension points); this module is the sink
 physics plugged into it as a :class:`SinkExtension` (the stepper's extension points: the sinks'
 next block time, their drift, the sinks as extra gravitating sources, and the post-kick hook with
 the sink kick, creation, accretion and sink levels). With no sinks and no gas above rho_sink the
@@ -340,6 +341,9 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
         v = getattr(st, f.name)
         if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == n:
             names.append((st, f.name))
+    rk = st.rk2  # RK2 on block steps: the per-particle midpoint state
+    if rk is not None and rk.phase.shape[0] == n:
+        names += [(rk, "phase"), (rk, "acc_mid"), (rk, "dudt_mid")]
     for (obj, name), a in zip(names, _compacted([getattr(o, k) for o, k in names], keep),
                               strict=True):
         setattr(obj, name, a)
@@ -475,10 +479,10 @@ def init_state(gas: GasParticles, sinks: SinkParticles, params: HydroParams,
 
 
 def _check(params: HydroParams, gravity):
-    if params.integrator != "kdk":
+    if params.integrator == "rk2" and not params.timestep.block:
         raise NotImplementedPhysicsError(
-            f"integrator: {params.integrator!r} with sink particles is not implemented; use "
-            "integrator='kdk'")
+            "integrator: 'rk2' on global steps with sink particles is not implemented; allowed: "
+            "timestep.block = true (RK2 on block steps) or integrator = 'kdk'")
     if gravity is None:
         raise InputError("sinks: got sink particles without self-gravity; allowed: a gravity "
                          "callback (gravity.enabled = true)")
