@@ -206,3 +206,28 @@ def test_a_rebuild_forgets_the_removed_particles():
     step_tree.step_trees(st, params, gas.position, gas.smoothing_length, gas.n, True)
     assert st.tree_gone_index.size == 0 and st.tree_gone_positions.shape == (0, 3)
     assert np.array_equal(st.tree_positions, gas.position)
+
+
+def test_dual_tree_walk_through_a_pruned_tree():
+    """The dual tree walk (``method="fmm"``) on a pruned, refreshed tree (400 of 3 000 particles
+    removed, the rest moved): 99th percentile error against the direct sum within 1.5x a fresh
+    tree's (measured 7.0e-5 against 4.9e-5)."""
+    from cloudsph.gravity.fmm import FMM_LEAF_SIZE
+
+    gas = evrard_particles(3000)
+    pos0, h = gas.position, np.full(gas.n, 0.05)
+    rng = np.random.default_rng(2)
+    gone = np.sort(rng.choice(gas.n, 400, replace=False))
+    keep, cur = _current(gas.n, gone)
+    pos1 = (pos0 + rng.normal(size=pos0.shape) * 0.01)[keep]
+    m1, h1 = gas.mass[keep], h[keep]
+    ref, _ = direct_accelerations(pos1, m1, h1)
+
+    def p99(tree):
+        a, _ = accelerations(pos1, m1, h1, tree=tree, method="fmm", leaf_size=FMM_LEAF_SIZE)
+        return np.percentile(np.linalg.norm(a - ref, axis=1) / np.linalg.norm(ref, axis=1), 99)
+
+    fresh = p99(build_octree(pos1, FMM_LEAF_SIZE))
+    pruned = step_tree.refresh_bounds(
+        step_tree.prune_tree(build_octree(pos0, FMM_LEAF_SIZE), cur), pos1)
+    assert fresh < 1e-3 and p99(pruned) < 1.5 * fresh
