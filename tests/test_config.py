@@ -112,9 +112,26 @@ def test_keys_added_after_runs_started_leave_their_physics_hash_alone():
     """Keys added to the config after runs were started default to None (their meaning is the
     old behaviour), so the physics hash of a config that does not set them, which checkpoints
     carry, is the hash of the same config before the keys existed: such runs still resume."""
+    added = (("gravity", "multipole_order"), ("timestep", "criterion"), ("timestep", "signal_beta"),
+             ("sinks", "subcycle"), ("eos", "dense_temperature_k"), ("eos", "dense_density_g_cm3"))
     for name in cfgmod.preset_names():
         dumped = cfgmod.load_config(name).model_dump(mode="json", exclude_none=True)
-        for section, key in (("gravity", "multipole_order"), ("timestep", "criterion"),
-                             ("timestep", "signal_beta"), ("sinks", "subcycle"),
-                             ("eos", "dense_temperature_k"), ("eos", "dense_density_g_cm3")):
-            assert key not in dumped[section], f"{name}: {section}.{key} enters the physics hash"
+        dumped.pop("extends", None)
+        # the collision presets set some of these keys (below); a config without them, as the
+        # runs started before the keys existed have, must not carry them into its hash
+        for section, key in added:
+            dumped[section].pop(key, None)
+        again = cfgmod.validate(dumped, name).model_dump(mode="json", exclude_none=True)
+        for section, key in added:
+            assert key not in again[section], f"{name}: {section}.{key} enters the physics hash"
+
+
+def test_collision_presets_subcycle_sinks_with_the_signal_velocity_step():
+    """Models 1-8 and the demo sub-cycle their sinks and take the signal-velocity gas step
+    (docs/numerics/sinks.md); the thesis's criterion stays one override away."""
+    for name in [f"model{k}" for k in range(1, 9)] + ["demo"]:
+        cfg = cfgmod.load_config(name)
+        assert cfg.sinks.subcycle is True and cfg.timestep.criterion == "signal_velocity", name
+        assert cfg.timestep.signal_beta == 2.0, name
+        thesis = cfgmod.load_config(name, ['timestep.criterion="thesis"', "sinks.subcycle=false"])
+        assert thesis.timestep.criterion == "thesis" and thesis.sinks.subcycle is False

@@ -544,6 +544,10 @@ def physics_hash(config: Config) -> str:
     """
     data = config.model_dump(mode="json", exclude_none=True)
     interval = config.output.snapshot_interval_myr
+    # the resolved dt_max always last in its table, whether given or defaulted (the TOML text,
+    # hence the hash, follows key order; for configs that set no key after it this is the hash
+    # checkpoints have always carried)
+    data["timestep"].pop("dt_max_myr", None)
     data["timestep"]["dt_max_myr"] = interval if config.timestep.dt_max_myr is None else config.timestep.dt_max_myr
     data["snapshot_interval_myr"] = interval
     data.pop("output", None)
