@@ -200,9 +200,12 @@ def test_subcycled_restart_is_bitwise():
 
 
 def test_subcycle_is_off_by_default_and_reaches_the_engine():
+    """Off in a config that does not set it (Boss-Bodenheimer); on in the collision presets."""
     from cloudsph import engine
     from cloudsph.config import load_config
 
-    assert not engine.sink_params(load_config("model8"), radius=0.002, density=1.0).subcycle
-    assert engine.sink_params(load_config("model8", ["sinks.subcycle=true"]), radius=0.002,
-                              density=1.0).subcycle
+    assert not engine.sink_params(load_config("boss-bodenheimer"), radius=0.002,
+                                  density=1.0).subcycle
+    assert engine.sink_params(load_config("model8"), radius=0.002, density=1.0).subcycle
+    assert not engine.sink_params(load_config("model8", ["sinks.subcycle=false"]), radius=0.002,
+                                  density=1.0).subcycle

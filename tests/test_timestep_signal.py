@@ -104,8 +104,10 @@ def test_config_keys_reach_the_engine():
     from cloudsph.boundaries import Box
     from cloudsph.config import load_config
 
-    off = engine.hydro_params(load_config("model8"), Box())
+    # a config that does not set the keys: the thesis's criterion; the collision presets set them
+    off = engine.hydro_params(load_config("boss-bodenheimer"), Box())
     assert off.timestep.criterion == "thesis" and off.forces.signal_beta == 3.0
-    on = engine.hydro_params(load_config("model8", ['timestep.criterion="signal_velocity"',
-                                                    "timestep.signal_beta=2.0"]), Box())
+    on = engine.hydro_params(load_config("model8"), Box())
     assert on.timestep.criterion == "signal_velocity" and on.forces.signal_beta == 2.0
+    thesis = engine.hydro_params(load_config("model8", ['timestep.criterion="thesis"']), Box())
+    assert thesis.timestep.criterion == "thesis"
