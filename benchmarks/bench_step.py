@@ -30,7 +30,10 @@ sink at the centre on the finest level, no gas active): the sink's N-body step w
 on it (:mod:`cloudsph.integrate.sink_step`).
 
 Usage: python benchmarks/bench_step.py [--n 10000 100000] [--big] [--threads 1 2] [--repeat 2]
-(--big adds N = 1e6.)
+[--gravity default order4 local6] [--leaf 8 16 32] [--error]
+(--big adds N = 1e6; --gravity and --leaf pick the gravity solver settings and the gravity tree's
+leaf size, the hydro tree of leaf 32 derived from it; --error adds each setting's force error
+on the Evrard particles against the direct sum.)
 """
 
 from __future__ import annotations
@@ -102,18 +105,38 @@ def instrument(timers):
                     setattr(mod, name, timers.wrap(pas, getattr(mod, name)))
 
 
-def gravity_callback(timers):
-    """The engine's default gravity (config defaults); with ``build_tree`` where the engine has
-    it (the stepper then keeps the gravity tree across sub-steps)."""
+#: ``--gravity`` choices: the solver settings of the gravity callback (``accelerations`` keywords)
+GRAVITY = {"default": dict(theta=0.45, quadrupole=True, theta_local=0.1),
+           "order4": dict(theta=0.9, multipole_order=4),
+           "local6": dict(theta=0.9, multipole_order=4, local_order=6)}
+
+
+def gravity_callback(timers, kind="default", leaf=8):
+    """The engine's default gravity (config defaults; ``kind`` one of :data:`GRAVITY`, ``leaf``
+    the gravity tree's leaf size); with ``build_tree`` where the engine has it (the stepper then
+    keeps the gravity tree across sub-steps)."""
+    opts = GRAVITY[kind]
+
     def gravity(positions, masses, smoothing_lengths, active_mask, extra_sources=None, **kw):
-        return accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=True,
-                             active=active_mask, leaf_size=8, theta_local=0.1,
-                             extra_sources=extra_sources, **kw)
+        return accelerations(positions, masses, smoothing_lengths, active=active_mask,
+                             leaf_size=leaf, extra_sources=extra_sources, **opts, **kw)
     timed = timers.wrap("gravity", gravity)
     if "tree" in inspect.signature(accelerations).parameters:
         from cloudsph.tree.octree import build_octree
-        timed.build_tree = lambda p: build_octree(p, leaf_size=8)
+        timed.build_tree = lambda p: build_octree(p, leaf_size=leaf)
     return timed
+
+
+def force_error(gas, kind, leaf, sample=1000, seed=5):
+    """(median, 99th percentile) relative gravity error of ``kind`` on the particles of ``gas``
+    against the direct sum over ``sample`` random targets (same pair softening)."""
+    from cloudsph.gravity import direct_accelerations
+    pos, m, h = gas.position, gas.mass, gas.smoothing_length
+    sel = np.random.default_rng(seed).choice(gas.n, size=min(sample, gas.n), replace=False)
+    ref, _ = direct_accelerations(pos, m, h, targets=sel)
+    a, _ = accelerations(pos, m, h, leaf_size=leaf, **GRAVITY[kind])
+    e = np.linalg.norm(a[sel] - ref, axis=1) / np.linalg.norm(ref, axis=1)
+    return float(np.median(e)), float(np.percentile(e, 99))
 
 
 def set_active(st, frac, rng, gas=None, select="central"):
@@ -200,48 +223,70 @@ def main():
     ap.add_argument("--select", choices=("central", "random"), default="central",
                     help="which particles are active on a sub-step (default: nearest the centre)")
     ap.add_argument("--no-sinks", action="store_true", help="skip the sink-only step row")
+    ap.add_argument("--gravity", nargs="+", choices=sorted(GRAVITY), default=["default"],
+                    help="gravity solver settings (default: the config defaults; order4: "
+                         "multipole_order 4, theta 0.9; local6: that + local_order 6)")
+    ap.add_argument("--leaf", type=int, nargs="+", default=[8],
+                    help="leaf sizes of the gravity tree (the hydro tree of leaf 32 is derived "
+                         "from it)")
+    ap.add_argument("--error", action="store_true",
+                    help="also the gravity force error of every --gravity / --leaf on the state")
     args = ap.parse_args()
     sizes = list(args.n) + ([1_000_000] if args.big else [])
     timers = Timers()
     instrument(timers)
-    gravity = gravity_callback(timers)
     params = HydroParams(eos=EOSParams(kind="adiabatic", gamma=5.0 / 3.0),
                          density=DensityParams(scheme="hybrid", n_neib=50))
-    cols = ("N", "thr", "active", "wall ms", "cpu ms", "cpu: tree", "density", "forces", "gravity",
-            "limiter", "other", "upd/cpu-s", "upd/wall-s", "cpu vs full")
+    cols = ("N", "gravity", "leaf", "thr", "active", "wall ms", "cpu ms", "cpu: tree", "density",
+            "forces", "gravity", "limiter", "other", "upd/cpu-s", "upd/wall-s", "cpu vs full")
     print(f"active particles: {args.select}; numba threads: {args.threads}")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
+    errors = []
     for n in sizes:
         gas0 = evrard_particles(n)
         numba.set_num_threads(max(args.threads))
-        st0 = stepper.init_state(gas0, params, gravity)  # compiles, converges h
-        for thr in args.threads:
-            numba.set_num_threads(thr)
-            run_case(gas0, st0, params, gravity, 0.01, 1, timers)  # warm-up
-            full = None
-            for frac in sorted(args.fractions, reverse=True):
-                k, wall, cpu, split = run_case(gas0, st0, params, gravity, frac, args.repeat,
-                                               timers, select=args.select)
-                if frac == 1.0:
-                    full = cpu
-                passes = [split.get(p, 0.0) for p in ("tree", "density", "forces", "gravity",
-                                                      "limiter")]
-                other = cpu - sum(passes)
-                rel = f"{100 * cpu / full:.2f} %" if full else ""
-                print(f"| {gas0.n} | {thr} | {k} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | "
-                      + " | ".join(f"{1e3 * p:.1f}" for p in passes)
-                      + f" | {1e3 * other:.1f} | {k / cpu:.3g} | {k / wall:.3g} | {rel} |",
-                      flush=True)
-            if not args.no_sinks:
-                _, wall, cpu, split = sink_only_case(gas0, st0, params, gravity, args.repeat,
-                                                     timers)
-                passes = [split.get(p, 0.0) for p in ("tree", "density", "forces", "gravity",
-                                                      "limiter")]
-                rel = f"{100 * cpu / full:.2f} %" if full else ""
-                print(f"| {gas0.n} | {thr} | sink only | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | "
-                      + " | ".join(f"{1e3 * p:.1f}" for p in passes)
-                      + f" | {1e3 * (cpu - sum(passes)):.1f} | | | {rel} |", flush=True)
+        # one initial state (compiles, converges h) with the default gravity, shared by all
+        # the solver settings (their accelerations differ at the 1e-4 level)
+        st0 = stepper.init_state(gas0, params, gravity_callback(timers))
+        for kind in args.gravity:
+            for leaf in args.leaf:
+                gravity = gravity_callback(timers, kind, leaf)
+                if args.error:
+                    errors.append((n, kind, leaf) + force_error(gas0, kind, leaf))
+                tag = f"{gas0.n} | {kind} | {leaf}"
+                for thr in args.threads:
+                    numba.set_num_threads(thr)
+                    run_case(gas0, st0, params, gravity, 0.01, 1, timers)  # warm-up
+                    full = None
+                    for frac in sorted(args.fractions, reverse=True):
+                        k, wall, cpu, split = run_case(gas0, st0, params, gravity, frac,
+                                                       args.repeat, timers, select=args.select)
+                        if frac == 1.0:
+                            full = cpu
+                        passes = [split.get(p, 0.0) for p in ("tree", "density", "forces",
+                                                              "gravity", "limiter")]
+                        other = cpu - sum(passes)
+                        rel = f"{100 * cpu / full:.2f} %" if full else ""
+                        print(f"| {tag} | {thr} | {k} | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | "
+                              + " | ".join(f"{1e3 * p:.1f}" for p in passes)
+                              + f" | {1e3 * other:.1f} | {k / cpu:.3g} | {k / wall:.3g} | {rel} |",
+                              flush=True)
+                    if not args.no_sinks:
+                        _, wall, cpu, split = sink_only_case(gas0, st0, params, gravity,
+                                                             args.repeat, timers)
+                        passes = [split.get(p, 0.0) for p in ("tree", "density", "forces",
+                                                              "gravity", "limiter")]
+                        rel = f"{100 * cpu / full:.2f} %" if full else ""
+                        print(f"| {tag} | {thr} | sink only | {1e3 * wall:.1f} | {1e3 * cpu:.1f} | "
+                              + " | ".join(f"{1e3 * p:.1f}" for p in passes)
+                              + f" | {1e3 * (cpu - sum(passes)):.1f} | | | {rel} |", flush=True)
+    if errors:
+        print()
+        print("| N | gravity | leaf | median rel. error | 99th pct (1000 targets vs direct sum) |")
+        print("|---|---|---|---|---|")
+        for n, kind, leaf, med, p99 in errors:
+            print(f"| {n} | {kind} | {leaf} | {med:.2e} | {p99:.2e} |")
 
 
 if __name__ == "__main__":

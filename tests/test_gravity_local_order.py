@@ -82,6 +82,17 @@ def test_generated_kernels_match_tables_and_generator():
         f1 = np.array(local_field(L1, 0.05, -0.1, 0.07, T, msrc, maxis, mdiv, ev))
         f2 = np.array(getattr(tk, f"field{p}")(L1, 0.05, -0.1, 0.07))
         np.testing.assert_allclose(f2, f1, rtol=1e-12)
+        # the batched M2L (sources in columns) equals the single-source terms summed in turn
+        nb = 37
+        mts = rng.normal(size=(nb, len(RAW)))
+        R = rng.normal(size=(nb, 3)) + np.array([2.0, -1.5, 1.0])
+        L3 = np.zeros(nk)
+        for b in range(nb):
+            getattr(tk, f"m2l{p}")(L3, mts[b], *R[b])
+        L4 = np.zeros(nk)
+        getattr(tk, f"m2lb{p}")(L4, np.ascontiguousarray(mts.T), *(np.ascontiguousarray(R[:, d])
+                                                                  for d in range(3)), nb)
+        np.testing.assert_allclose(L4, L3, rtol=1e-12, atol=1e-14 * np.abs(L3).max())
 
 
 def _cluster_m2l_errors(p, dists):
@@ -208,6 +219,8 @@ def test_local_order_bad_input():
             accelerations(pos, m, h, **kw)
     with pytest.raises(InputError, match="theta_cell"):
         accelerations(pos, m, h, multipole_order=4, local_order=6, theta_cell=1.5)
+    with pytest.raises(InputError, match="near_block"):
+        accelerations(pos, m, h, multipole_order=4, local_order=6, near_block=-1)
     with pytest.raises(InputError, match="gravity.local_order"):
         GravitySection(local_order=6)
     with pytest.raises(InputError, match="gravity.local_order"):

@@ -40,7 +40,7 @@ from cloudsph.gravity.walk import (
     walk_groups,
 )
 from cloudsph.gravity.walk4 import walk_groups4
-from cloudsph.gravity.walkfmm import NEAR_GROUP_SIZE, THETA_M, walk_fmm
+from cloudsph.gravity.walkfmm import NEAR_BLOCK_SIZE, NEAR_GROUP_SIZE, THETA_M, walk_fmm
 from cloudsph.tree.neighbours import take, tree_slots
 from cloudsph.tree.octree import Octree, build_octree, node_max_sorted
 
@@ -152,7 +152,8 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
                   G=1.0, leaf_size=16, group_size=None, direct_leaf_max=2,
                   opening_size="bbox", theta_local=THETA_LOCAL, tree: Octree | None = None,
                   method="walk", fmm_leaf_size=FMM_LEAF_SIZE, multipole_order=2,
-                  sorted_positions=None, local_order=None, theta_cell=THETA_M):
+                  sorted_positions=None, local_order=None, theta_cell=THETA_M,
+                  near_block=None):
     """Kernel-softened self-gravity by the grouped tree walk (thesis §3.2-3.2.3).
 
     Parameters
@@ -232,6 +233,11 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
         ``criterion="bh"`` and ``pair_softening="mean"`` without zeta. None: off.
     theta_cell : float
         The cell-cell acceptance ratio of ``local_order`` (default ``walkfmm.THETA_M``).
+    near_block : int, optional
+        With ``local_order``: the near field of a group is walked per block of its targets, the
+        nodes of the group's subtree with at most this many particles (or its leaves), each
+        with its own box for the opening and softening tests (fewer pairs and softened pairs
+        per target); 0 = the whole group. None: ``walkfmm.NEAR_BLOCK_SIZE``.
 
     Returns
     -------
@@ -251,7 +257,7 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
                                  method=method, fmm_leaf_size=fmm_leaf_size,
                                  multipole_order=multipole_order,
                                  sorted_positions=sorted_positions, local_order=local_order,
-                                 theta_cell=theta_cell)
+                                 theta_cell=theta_cell, near_block=near_block)
         _add_extra_direct(acc, pot, positions, masses, smoothing_lengths, active, extra_sources,
                           pair_softening, zeta, omega, G)
         return acc, pot
@@ -284,6 +290,11 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
             raise InputError(f"theta_cell: got {theta_cell}; allowed: 0 < theta_cell < 1")
     if group_size is None:
         group_size = 512 if local_order is None else NEAR_GROUP_SIZE
+    if near_block is None:
+        near_block = NEAR_BLOCK_SIZE
+    elif int(near_block) < 0:
+        raise InputError(f"near_block: got {near_block}; allowed: integer >= 0 (0 = the whole "
+                         "group)")
     if not (0.0 < float(theta) <= 2.0):
         raise InputError(f"theta: got {theta}; allowed: 0 < theta <= 2 (s = cell diagonal)")
     if float(alpha) <= 0.0:
@@ -380,22 +391,25 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
     groups = make_groups(tree, sact, int(group_size))
     amod_sorted = take(src_amod, order) if src_amod is not None else np.zeros(ns)
     if local_order is not None:
-        out_acc = np.zeros((order.shape[0], 3))
-        out_pot = np.zeros(order.shape[0])
-        out_nint = np.zeros((order.shape[0], 3), dtype=np.int64)
+        # every active slot's row is written (as for walk_groups below): no zeroing
+        out_acc = np.empty((order.shape[0], 3))
+        out_pot = np.empty(order.shape[0])
+        out_nint = np.empty((order.shape[0], 3), dtype=np.int64)
         raw = raw_moments4(tree, src_pos, src_m, nmass, ncom)
         with parallel_chunksize(4):
             nm2l = walk_fmm(nodef, nodei, gradient_coefficients4(raw), source_coefficients(raw),
                             spos, sm, sh, sact, groups, float(theta), int(direct_leaf_max),
-                            float(theta_cell), int(local_order), out_acc, out_pot, out_nint)
+                            float(theta_cell), int(local_order), out_acc, out_pot, out_nint,
+                            int(near_block))
         nt = max(int(sact.sum()), 1)
         last_interaction_counts[:] = out_nint[sact].sum(axis=0) / nt
         last_interaction_counts[2] = nm2l / nt
         return _scatter(out_acc, out_pot, order, idx, sact, acc, pot, G)
     if multipole_order == 4:
-        out_acc = np.zeros((order.shape[0], 3))
-        out_pot = np.zeros(order.shape[0])
-        out_nint = np.zeros((order.shape[0], 3), dtype=np.int64)
+        # every active slot's row is written (as for walk_groups below): no zeroing
+        out_acc = np.empty((order.shape[0], 3))
+        out_pot = np.empty(order.shape[0])
+        out_nint = np.empty((order.shape[0], 3), dtype=np.int64)
         ncoef = gradient_coefficients4(raw_moments4(tree, src_pos, src_m, nmass, ncom))
         with parallel_chunksize(4):
             walk_groups4(nodef, nodei, ncoef, spos, sm, sh, szo, use_zeta, sact, amod_sorted,

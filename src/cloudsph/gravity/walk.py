@@ -170,6 +170,60 @@ def _gcd(a, b):
     return a
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def chunk_stride(ngroups):
+    """(number of fixed blocks of consecutive groups, stride coprime to it) of the walks'
+    prange: iteration ch handles block ``(ch * stride) mod nchunk`` (see :func:`walk_groups`)."""
+    nchunk = min(ngroups, 2048)
+    stride = 1
+    if nchunk > 8:
+        stride = nchunk // 2 + 1
+        while _gcd(stride, nchunk) != 1:
+            stride += 1
+    return nchunk, stride
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def active_box(b, e, sact, spos, sh, samin, glo, ghi):
+    """Bounding box ``glo``, ``ghi`` of the active slots ``b:e`` (written in place); returns
+    (any active, their largest h, their smallest ``samin``)."""
+    first = True
+    ghmax = 0.0
+    amin = np.inf
+    for k in range(b, e):
+        if not sact[k]:
+            continue
+        for d in range(3):
+            x = spos[k, d]
+            if first or x < glo[d]:
+                glo[d] = x
+            if first or x > ghi[d]:
+                ghi[d] = x
+        first = False
+        if sh[k] > ghmax:
+            ghmax = sh[k]
+        if samin[k] < amin:
+            amin = samin[k]
+    return not first, ghmax, amin
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def target_buffers(n):
+    """Per-target work arrays of a group (x, y, z, h, zeta/omega, slot, a_x, a_y, a_z, Phi)."""
+    return (np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+            np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n))
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def count_active(b, e, sact):
+    """Number of active slots in ``b:e``."""
+    nt = 0
+    for k in range(b, e):
+        if sact[k]:
+            nt += 1
+    return nt
+
+
 # ---- far field: local Taylor expansion about the group centre ------------------------------
 # G[0] = Phi, G[1:4] = dPhi/dx_i, G[4:10] = d2Phi/dx_i dx_j (xx, yy, zz, xy, xz, yz),
 # G[10:20] = d3Phi/dx_i dx_j dx_k (xxx, xxy, xxz, xyy, xyz, xzz, yyy, yyz, yzz, zzz).
@@ -262,11 +316,135 @@ def local_eval(G, dx, dy, dz):
     return phi, -g0, -g1, -g2
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def softened_leaf(j0, j1, spos, sh, smass, szo, use_zeta, mode, tx, ty, tz, th, tzo, tslot, nt, ax,
+                  ay, az, ph):
+    """The pairs of the sources ``j0:j1`` (a leaf that may lie within some kernels) with the
+    targets ``[:nt]``, added to ``ax, ay, az, ph``: sources outer, targets inner; Newtonian
+    where the pair is beyond its support, else the softened pair of eqs. 3.31-3.32 (``_pair``);
+    no self pair."""
+    for j in range(j0, j1):
+        xj = spos[j, 0]
+        yj = spos[j, 1]
+        zj = spos[j, 2]
+        hj = sh[j]
+        mj = smass[j]
+        # Newtonian part, vectorised; pairs inside a kernel (or the self pair) are
+        # flagged and done below by the softened pair function.
+        nnear = 0
+        for u in range(nt):
+            dx = tx[u] - xj
+            dy = ty[u] - yj
+            dz = tz[u] - zj
+            r2 = dx * dx + dy * dy + dz * dz
+            if mode == PAIR_MEAN:
+                sup = th[u] + hj
+            else:
+                sup = 2.0 * max(th[u], hj)
+            far = r2 >= sup * sup and r2 > 0.0
+            rinv = 1.0 / np.sqrt(r2) if far else 0.0
+            mr = mj * rinv
+            mr3 = mr * rinv * rinv
+            ph[u] -= mr
+            ax[u] -= mr3 * dx
+            ay[u] -= mr3 * dy
+            az[u] -= mr3 * dz
+            nnear += 0 if far else 1
+        if nnear == 0:
+            continue
+        zoj = szo[j] if use_zeta else 0.0
+        for u in range(nt):
+            if tslot[u] == j:
+                continue
+            dx = tx[u] - xj
+            dy = ty[u] - yj
+            dz = tz[u] - zj
+            r2 = dx * dx + dy * dy + dz * dz
+            if mode == PAIR_MEAN:
+                sup = th[u] + hj
+            else:
+                sup = 2.0 * max(th[u], hj)
+            if r2 >= sup * sup and r2 > 0.0:
+                continue
+            if r2 == 0.0 and th[u] == 0.0 and hj == 0.0:
+                continue
+            f, p = _pair(dx, dy, dz, r2, th[u], hj, mj, tzo[u], zoj, mode, use_zeta)
+            ax[u] -= f * dx
+            ay[u] -= f * dy
+            az[u] -= f * dz
+            ph[u] += p
+
+
 # Packed node records for the walk, one row per node. The opening test of a visit reads only the
 # first five fields (40 bytes), instead of one cache line per array.
 F_COM, F_DIAG2, F_LEAF, F_HMAX, F_LO, F_HI, F_MASS, F_QUAD = 0, 3, 4, 5, 6, 9, 12, 13
 NODE_FIELDS = 20  # 19 used, one of padding (160-byte rows)
 I_START, I_COUNT, I_SKIP = 0, 1, 2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def point_box_d2(x, y, z, lo0, lo1, lo2, hi0, hi1, hi2):
+    """Squared distance of the point (x, y, z) from the box ``[lo, hi]`` (0 inside)."""
+    u = max(lo0 - x, x - hi0, 0.0)
+    d2 = u * u
+    u = max(lo1 - y, y - hi1, 0.0)
+    d2 += u * u
+    u = max(lo2 - z, z - hi2, 0.0)
+    d2 += u * u
+    return d2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def node_box_d2(nodef, i, lo0, lo1, lo2, hi0, hi1, hi2):
+    """Squared smallest distance between node i's box and the box ``[lo, hi]`` (0 if they
+    overlap)."""
+    u = max(nodef[i, F_LO] - hi0, lo0 - nodef[i, F_HI], 0.0)
+    d2 = u * u
+    u = max(nodef[i, F_LO + 1] - hi1, lo1 - nodef[i, F_HI + 1], 0.0)
+    d2 += u * u
+    u = max(nodef[i, F_LO + 2] - hi2, lo2 - nodef[i, F_HI + 2], 0.0)
+    d2 += u * u
+    return d2
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def push_node(nbuf, nn, nodef, i, src, c0, nc):
+    """Append node i to the multipole list ``nbuf[:nn]`` (mass, centre of mass, then ``nc``
+    coefficients ``src[i, c0:c0 + nc]``), growing it if full; returns (nbuf, nn + 1)."""
+    if nn >= nbuf.shape[0]:
+        nbuf = _grow2(nbuf, 2 * nbuf.shape[0])
+    nbuf[nn, 0] = nodef[i, F_MASS]
+    for d in range(3):
+        nbuf[nn, 1 + d] = nodef[i, F_COM + d]
+    for q in range(nc):
+        nbuf[nn, 4 + q] = src[i, c0 + q]
+    return nbuf, nn + 1
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def push_leaf(lbuf, nl, j0, j1, soft):
+    """Append the opened leaf (slots ``j0:j1``, softened flag) to ``lbuf[:nl]``, growing it if
+    full; returns (lbuf, nl + 1)."""
+    if nl >= lbuf.shape[0]:
+        lbuf = _grow2(lbuf, 2 * lbuf.shape[0])
+    lbuf[nl, 0] = j0
+    lbuf[nl, 1] = j1
+    lbuf[nl, 2] = 1 if soft else 0
+    return lbuf, nl + 1
+
+
+@njit(cache=True, fastmath=False, inline="always")
+def write_targets(tslot, nt, ax, ay, az, ph, n0, n1, n2, out_acc, out_pot, out_nint):
+    """The group's results ``[:nt]`` into the slot-order outputs (with the counts n0, n1, n2)."""
+    for u in range(nt):
+        k = tslot[u]
+        out_acc[k, 0] = ax[u]
+        out_acc[k, 1] = ay[u]
+        out_acc[k, 2] = az[u]
+        out_pot[k] = ph[u]
+        out_nint[k, 0] = n0
+        out_nint[k, 1] = n1
+        out_nint[k, 2] = n2
 
 
 @njit(cache=True, fastmath=False)
@@ -314,12 +492,7 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
     # computes a block does not change its result. The caller hands the iterations out dynamically
     # in small chunks (``numba.parallel_chunksize``, see ``gravity.accelerations``), so that a
     # thread slowed down by other processes on a shared machine does not hold up the others.
-    nchunk = min(ngroups, 2048)
-    stride = 1
-    if nchunk > 8:
-        stride = nchunk // 2 + 1
-        while _gcd(stride, nchunk) != 1:
-            stride += 1
+    nchunk, stride = chunk_stride(ngroups)
     theta2 = theta * theta
     thl2 = theta_local * theta_local
     use_local = theta_local > 0.0
@@ -333,16 +506,7 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
         lbuf = np.empty((lcap, 3), dtype=np.int64)
         glo = np.empty(3)
         tcap = 64
-        tx = np.empty(tcap)
-        ty = np.empty(tcap)
-        tz = np.empty(tcap)
-        th = np.empty(tcap)
-        tzo = np.empty(tcap)
-        tslot = np.empty(tcap, dtype=np.int64)
-        ax = np.empty(tcap)
-        ay = np.empty(tcap)
-        az = np.empty(tcap)
-        ph = np.empty(tcap)
+        tx, ty, tz, th, tzo, tslot, ax, ay, az, ph = target_buffers(tcap)
         ghi = np.empty(3)
         gloc = np.empty(20)
         cg = np.empty(3)
@@ -350,23 +514,7 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
             g = groups[gi]
             b = nodei[g, I_START]
             e = b + nodei[g, I_COUNT]
-            first = True
-            ghmax = 0.0
-            amin = np.inf
-            for k in range(b, e):
-                if not sact[k]:
-                    continue
-                for d in range(3):
-                    x = spos[k, d]
-                    if first or x < glo[d]:
-                        glo[d] = x
-                    if first or x > ghi[d]:
-                        ghi[d] = x
-                first = False
-                if sh[k] > ghmax:
-                    ghmax = sh[k]
-                if samin[k] < amin:
-                    amin = samin[k]
+            _, ghmax, amin = active_box(b, e, sact, spos, sh, samin, glo, ghi)
             use_rel = crit == CRIT_RELATIVE and amin > 0.0 and amin < np.inf
             # taken literally: a group with a zero old acceleration accepts no massive node
             # (exact sum), not the loose geometric ceiling alone
@@ -395,12 +543,7 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
                 cx = nodef[i, F_COM]
                 cy = nodef[i, F_COM + 1]
                 cz = nodef[i, F_COM + 2]
-                u = max(lo0 - cx, cx - hi0, 0.0)
-                d2 = u * u
-                u = max(lo1 - cy, cy - hi1, 0.0)
-                d2 += u * u
-                u = max(lo2 - cz, cz - hi2, 0.0)
-                d2 += u * u
+                d2 = point_box_d2(cx, cy, cz, lo0, lo1, lo2, hi0, hi1, hi2)
                 s2 = nodef[i, F_DIAG2]
                 if use_err:
                     # quadrupole truncation bound M s^3 / d^5 < alpha |a_old|, squared (no
@@ -418,12 +561,7 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
                     i += 1
                     continue
                 # softening test: minimum box-box distance against the largest pair support
-                u = max(nodef[i, F_LO] - hi0, lo0 - nodef[i, F_HI], 0.0)
-                bb2 = u * u
-                u = max(nodef[i, F_LO + 1] - hi1, lo1 - nodef[i, F_HI + 1], 0.0)
-                bb2 += u * u
-                u = max(nodef[i, F_LO + 2] - hi2, lo2 - nodef[i, F_HI + 2], 0.0)
-                bb2 += u * u
+                bb2 = node_box_d2(nodef, i, lo0, lo1, lo2, hi0, hi1, hi2)
                 if mode == PAIR_MEAN:
                     rs = ghmax + nodef[i, F_HMAX]
                 else:
@@ -464,24 +602,10 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
                         i = nodei[i, I_SKIP]
                         continue
                 if accept and not tiny:
-                    if nn >= ncap:
-                        ncap *= 2
-                        nbuf = _grow2(nbuf, ncap)
-                    nbuf[nn, 0] = nodef[i, F_MASS]
-                    for d in range(3):
-                        nbuf[nn, 1 + d] = nodef[i, F_COM + d]
-                    for q in range(6):
-                        nbuf[nn, 4 + q] = nodef[i, F_QUAD + q]
-                    nn += 1
+                    nbuf, nn = push_node(nbuf, nn, nodef, i, nodef, F_QUAD, 6)
                     i = nodei[i, I_SKIP]
                 elif accept or leaf:
-                    if nl >= lcap:
-                        lcap *= 2
-                        lbuf = _grow2(lbuf, lcap)
-                    lbuf[nl, 0] = j0
-                    lbuf[nl, 1] = j1
-                    lbuf[nl, 2] = 1 if soft else 0
-                    nl += 1
+                    lbuf, nl = push_leaf(lbuf, nl, j0, j1, soft)
                     i = nodei[i, I_SKIP]
                 else:
                     i += 1  # an internal node inside a kernel: open it
@@ -491,22 +615,10 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
             # ---- evaluate for every active target of the group. Loop order: sources outer,
             # targets inner (element-wise updates that the compiler vectorises; the sum for each
             # target is still taken in the fixed source order, so the result is deterministic).
-            nt = 0
-            for k in range(b, e):
-                if sact[k]:
-                    nt += 1
+            nt = count_active(b, e, sact)
             if nt > tcap:
                 tcap = nt
-                tx = np.empty(tcap)
-                ty = np.empty(tcap)
-                tz = np.empty(tcap)
-                th = np.empty(tcap)
-                tzo = np.empty(tcap)
-                tslot = np.empty(tcap, dtype=np.int64)
-                ax = np.empty(tcap)
-                ay = np.empty(tcap)
-                az = np.empty(tcap)
-                ph = np.empty(tcap)
+                tx, ty, tz, th, tzo, tslot, ax, ay, az, ph = target_buffers(tcap)
             nt = 0
             for k in range(b, e):
                 if sact[k]:
@@ -581,56 +693,8 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
                             ay[u] -= mr3 * dy
                             az[u] -= mr3 * dz
                     continue
-                for j in range(lbuf[t, 0], lbuf[t, 1]):
-                    xj = spos[j, 0]
-                    yj = spos[j, 1]
-                    zj = spos[j, 2]
-                    hj = sh[j]
-                    mj = smass[j]
-                    # Newtonian part, vectorised; pairs inside a kernel (or the self pair) are
-                    # flagged and done below by the softened pair function.
-                    nnear = 0
-                    for u in range(nt):
-                        dx = tx[u] - xj
-                        dy = ty[u] - yj
-                        dz = tz[u] - zj
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if mode == PAIR_MEAN:
-                            sup = th[u] + hj
-                        else:
-                            sup = 2.0 * max(th[u], hj)
-                        far = r2 >= sup * sup and r2 > 0.0
-                        rinv = 1.0 / np.sqrt(r2) if far else 0.0
-                        mr = mj * rinv
-                        mr3 = mr * rinv * rinv
-                        ph[u] -= mr
-                        ax[u] -= mr3 * dx
-                        ay[u] -= mr3 * dy
-                        az[u] -= mr3 * dz
-                        nnear += 0 if far else 1
-                    if nnear == 0:
-                        continue
-                    zoj = szo[j] if use_zeta else 0.0
-                    for u in range(nt):
-                        if tslot[u] == j:
-                            continue
-                        dx = tx[u] - xj
-                        dy = ty[u] - yj
-                        dz = tz[u] - zj
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if mode == PAIR_MEAN:
-                            sup = th[u] + hj
-                        else:
-                            sup = 2.0 * max(th[u], hj)
-                        if r2 >= sup * sup and r2 > 0.0:
-                            continue
-                        if r2 == 0.0 and th[u] == 0.0 and hj == 0.0:
-                            continue
-                        f, p = _pair(dx, dy, dz, r2, th[u], hj, mj, tzo[u], zoj, mode, use_zeta)
-                        ax[u] -= f * dx
-                        ay[u] -= f * dy
-                        az[u] -= f * dz
-                        ph[u] += p
+                softened_leaf(lbuf[t, 0], lbuf[t, 1], spos, sh, smass, szo, use_zeta, mode, tx, ty,
+                              tz, th, tzo, tslot, nt, ax, ay, az, ph)
             if nfar > 0:
                 for u in range(nt):
                     p, gx, gy, gz = local_eval(gloc, tx[u] - cg[0], ty[u] - cg[1], tz[u] - cg[2])
@@ -638,12 +702,4 @@ def walk_groups(nodef, nodei, spos, smass, sh, szo, use_zeta, sact,
                     ax[u] += gx
                     ay[u] += gy
                     az[u] += gz
-            for u in range(nt):
-                k = tslot[u]
-                out_acc[k, 0] = ax[u]
-                out_acc[k, 1] = ay[u]
-                out_acc[k, 2] = az[u]
-                out_pot[k] = ph[u]
-                out_nint[k, 0] = nn
-                out_nint[k, 1] = npairs
-                out_nint[k, 2] = nfar
+            write_targets(tslot, nt, ax, ay, az, ph, nn, npairs, nfar, out_acc, out_pot, out_nint)

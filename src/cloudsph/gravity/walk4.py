@@ -28,22 +28,28 @@ from cloudsph.gravity.walk import (
     CRIT_RELATIVE,
     F_COM,
     F_DIAG2,
-    F_HI,
     F_HMAX,
     F_LEAF,
-    F_LO,
     F_MASS,
     F_QUAD,
     I_COUNT,
     I_SKIP,
     I_START,
     PAIR_MEAN,
-    _gcd,
     _grow2,
-    _pair,
+    active_box,
+    chunk_stride,
+    count_active,
     local_add,
     local_eval,
+    node_box_d2,
+    point_box_d2,
+    push_leaf,
+    push_node,
     quadrupole_field,
+    softened_leaf,
+    target_buffers,
+    write_targets,
 )
 
 NB = 4 + NGRAD  # interaction-list row: mass, centre of mass, gradient coefficients
@@ -274,6 +280,53 @@ def sum_hexadecapoles(nbuf, nn, tx, ty, tz, nt, ax, ay, az, ph):
             az[u] += rinv5 * (g2z + rinv2 * (g3z + rinv2 * g4z)) - cr * dz
 
 
+@njit(cache=True, fastmath=False, inline="always")
+def gather_pairs(lbuf, nl, fast_soft, spos, smass, sh, lo0, lo1, lo2, hi0, hi1, hi2, ghmax, pn, ps,
+                 pslot):
+    """The particles of the opened leaves ``lbuf[:nl]`` (rows start, end, softened flag) copied
+    into contiguous source lists: Newtonian ``pn`` (rows x, y, z, m; a leaf beyond every kernel
+    support, or a particle of a softened leaf whose distance to the targets' box
+    ``[lo, hi]`` exceeds ``h_max,g + h_j``) and softened ``ps`` (x, y, z, m, h; slots in
+    ``pslot``); softened leaves are skipped unless ``fast_soft``. Returns the (possibly grown)
+    arrays and the two counts."""
+    scap = pn.shape[1]
+    nnw = 0
+    nsf = 0
+    for t in range(nl):
+        newton = lbuf[t, 2] == 0
+        if not (newton or fast_soft):
+            continue
+        cnt = lbuf[t, 1] - lbuf[t, 0]
+        if max(nnw, nsf) + cnt > scap:
+            while max(nnw, nsf) + cnt > scap:
+                scap *= 2
+            pn = _grow_cols(pn, scap)
+            ps = _grow_cols(ps, scap)
+            pslot = _grow1(pslot, scap)
+        for j in range(lbuf[t, 0], lbuf[t, 1]):
+            if not newton:
+                bb2 = point_box_d2(spos[j, 0], spos[j, 1], spos[j, 2], lo0, lo1, lo2, hi0, hi1, hi2)
+                rs = ghmax + sh[j]
+                newton_j = bb2 > rs * rs
+            else:
+                newton_j = True
+            if newton_j:
+                pn[0, nnw] = spos[j, 0]
+                pn[1, nnw] = spos[j, 1]
+                pn[2, nnw] = spos[j, 2]
+                pn[3, nnw] = smass[j]
+                nnw += 1
+            else:
+                ps[0, nsf] = spos[j, 0]
+                ps[1, nsf] = spos[j, 1]
+                ps[2, nsf] = spos[j, 2]
+                ps[3, nsf] = smass[j]
+                ps[4, nsf] = sh[j]
+                pslot[nsf] = j
+                nsf += 1
+    return pn, ps, pslot, nnw, nsf
+
+
 @njit(cache=True, fastmath=False, parallel=True, error_model="numpy")
 def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
                  samin, groups, crit, theta, alpha, mode, direct_leaf_max, theta_local,
@@ -297,12 +350,7 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
     # computes a block does not change its result. The caller hands the iterations out dynamically
     # in small chunks (``numba.parallel_chunksize``, see ``gravity.accelerations``), so that a
     # thread slowed down by other processes on a shared machine does not hold up the others.
-    nchunk = min(ngroups, 2048)
-    stride = 1
-    if nchunk > 8:
-        stride = nchunk // 2 + 1
-        while _gcd(stride, nchunk) != 1:
-            stride += 1
+    nchunk, stride = chunk_stride(ngroups)
     theta2 = theta * theta
     thq2 = (FAR_QUAD_FRACTION * theta) ** 2
     thqn2 = theta_quad * theta_quad
@@ -324,16 +372,7 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
         lbuf = np.empty((lcap, 3), dtype=np.int64)
         glo = np.empty(3)
         tcap = 64
-        tx = np.empty(tcap)
-        ty = np.empty(tcap)
-        tz = np.empty(tcap)
-        th = np.empty(tcap)
-        tzo = np.empty(tcap)
-        tslot = np.empty(tcap, dtype=np.int64)
-        ax = np.empty(tcap)
-        ay = np.empty(tcap)
-        az = np.empty(tcap)
-        ph = np.empty(tcap)
+        tx, ty, tz, th, tzo, tslot, ax, ay, az, ph = target_buffers(tcap)
         ghi = np.empty(3)
         gloc = np.empty(20)
         cg = np.empty(3)
@@ -341,23 +380,7 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
             g = groups[gi]
             b = nodei[g, I_START]
             e = b + nodei[g, I_COUNT]
-            first = True
-            ghmax = 0.0
-            amin = np.inf
-            for k in range(b, e):
-                if not sact[k]:
-                    continue
-                for d in range(3):
-                    x = spos[k, d]
-                    if first or x < glo[d]:
-                        glo[d] = x
-                    if first or x > ghi[d]:
-                        ghi[d] = x
-                first = False
-                if sh[k] > ghmax:
-                    ghmax = sh[k]
-                if samin[k] < amin:
-                    amin = samin[k]
+            _, ghmax, amin = active_box(b, e, sact, spos, sh, samin, glo, ghi)
             use_rel = crit == CRIT_RELATIVE and amin > 0.0 and amin < np.inf
             # taken literally: a group with a zero old acceleration accepts no massive node
             # (exact sum), not the loose geometric ceiling alone
@@ -387,12 +410,7 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
                 cx = nodef[i, F_COM]
                 cy = nodef[i, F_COM + 1]
                 cz = nodef[i, F_COM + 2]
-                u = max(lo0 - cx, cx - hi0, 0.0)
-                d2 = u * u
-                u = max(lo1 - cy, cy - hi1, 0.0)
-                d2 += u * u
-                u = max(lo2 - cz, cz - hi2, 0.0)
-                d2 += u * u
+                d2 = point_box_d2(cx, cy, cz, lo0, lo1, lo2, hi0, hi1, hi2)
                 s2 = nodef[i, F_DIAG2]
                 if use_err:
                     # hexadecapole truncation bound M s^5 / d^7 < alpha |a_old|, squared (no
@@ -411,12 +429,7 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
                     i += 1
                     continue
                 # softening test: minimum box-box distance against the largest pair support
-                u = max(nodef[i, F_LO] - hi0, lo0 - nodef[i, F_HI], 0.0)
-                bb2 = u * u
-                u = max(nodef[i, F_LO + 1] - hi1, lo1 - nodef[i, F_HI + 1], 0.0)
-                bb2 += u * u
-                u = max(nodef[i, F_LO + 2] - hi2, lo2 - nodef[i, F_HI + 2], 0.0)
-                bb2 += u * u
+                bb2 = node_box_d2(nodef, i, lo0, lo1, lo2, hi0, hi1, hi2)
                 if mode == PAIR_MEAN:
                     rs = ghmax + nodef[i, F_HMAX]
                 else:
@@ -475,24 +488,10 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
                     nq += 1
                     i = nodei[i, I_SKIP]
                 elif accept and not tiny:
-                    if nn >= ncap:
-                        ncap *= 2
-                        nbuf = _grow2(nbuf, ncap)
-                    nbuf[nn, 0] = nodef[i, F_MASS]
-                    for d in range(3):
-                        nbuf[nn, 1 + d] = nodef[i, F_COM + d]
-                    for q in range(NGRAD):
-                        nbuf[nn, 4 + q] = ncoef[i, q]
-                    nn += 1
+                    nbuf, nn = push_node(nbuf, nn, nodef, i, ncoef, 0, NGRAD)
                     i = nodei[i, I_SKIP]
                 elif accept or leaf:
-                    if nl >= lcap:
-                        lcap *= 2
-                        lbuf = _grow2(lbuf, lcap)
-                    lbuf[nl, 0] = j0
-                    lbuf[nl, 1] = j1
-                    lbuf[nl, 2] = 1 if soft else 0
-                    nl += 1
+                    lbuf, nl = push_leaf(lbuf, nl, j0, j1, soft)
                     i = nodei[i, I_SKIP]
                 else:
                     i += 1  # an internal node inside a kernel: open it
@@ -503,65 +502,14 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
             # (leaf beyond every kernel support) and softened (mean pair softening, no zeta;
             # other pair softenings keep the walk's per-leaf loops below)
             fast_soft = mode == PAIR_MEAN and not use_zeta
-            nnw = 0
-            nsf = 0
-            for t in range(nl):
-                newton = lbuf[t, 2] == 0
-                if not (newton or fast_soft):
-                    continue
-                cnt = lbuf[t, 1] - lbuf[t, 0]
-                if max(nnw, nsf) + cnt > scap:
-                    while max(nnw, nsf) + cnt > scap:
-                        scap *= 2
-                    pn = _grow_cols(pn, scap)
-                    ps = _grow_cols(ps, scap)
-                    pslot = _grow1(pslot, scap)
-                for j in range(lbuf[t, 0], lbuf[t, 1]):
-                    if not newton:
-                        # a particle of a softened leaf beyond every target's kernel support
-                        # (distance to the group's box > h_max,g + h_j) is a Newtonian source
-                        u = max(lo0 - spos[j, 0], spos[j, 0] - hi0, 0.0)
-                        bb2 = u * u
-                        u = max(lo1 - spos[j, 1], spos[j, 1] - hi1, 0.0)
-                        bb2 += u * u
-                        u = max(lo2 - spos[j, 2], spos[j, 2] - hi2, 0.0)
-                        bb2 += u * u
-                        rs = ghmax + sh[j]
-                        newton_j = bb2 > rs * rs
-                    else:
-                        newton_j = True
-                    if newton_j:
-                        pn[0, nnw] = spos[j, 0]
-                        pn[1, nnw] = spos[j, 1]
-                        pn[2, nnw] = spos[j, 2]
-                        pn[3, nnw] = smass[j]
-                        nnw += 1
-                    else:
-                        ps[0, nsf] = spos[j, 0]
-                        ps[1, nsf] = spos[j, 1]
-                        ps[2, nsf] = spos[j, 2]
-                        ps[3, nsf] = smass[j]
-                        ps[4, nsf] = sh[j]
-                        pslot[nsf] = j
-                        nsf += 1
+            pn, ps, pslot, nnw, nsf = gather_pairs(lbuf, nl, fast_soft, spos, smass, sh, lo0, lo1, lo2,
+                                                   hi0, hi1, hi2, ghmax, pn, ps, pslot)
             # ---- evaluate: targets outer, each summing its lists in long loops
             # (sum_newton, sum_softened)
-            nt = 0
-            for k in range(b, e):
-                if sact[k]:
-                    nt += 1
+            nt = count_active(b, e, sact)
             if nt > tcap:
                 tcap = nt
-                tx = np.empty(tcap)
-                ty = np.empty(tcap)
-                tz = np.empty(tcap)
-                th = np.empty(tcap)
-                tzo = np.empty(tcap)
-                tslot = np.empty(tcap, dtype=np.int64)
-                ax = np.empty(tcap)
-                ay = np.empty(tcap)
-                az = np.empty(tcap)
-                ph = np.empty(tcap)
+                tx, ty, tz, th, tzo, tslot, ax, ay, az, ph = target_buffers(tcap)
             nt = 0
             for k in range(b, e):
                 if sact[k]:
@@ -605,56 +553,8 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
             for t in range(nl):
                 if lbuf[t, 2] == 0 or fast_soft:
                     continue
-                for j in range(lbuf[t, 0], lbuf[t, 1]):
-                    xj = spos[j, 0]
-                    yj = spos[j, 1]
-                    zj = spos[j, 2]
-                    hj = sh[j]
-                    mj = smass[j]
-                    # Newtonian part, vectorised; pairs inside a kernel (or the self pair) are
-                    # flagged and done below by the softened pair function.
-                    nnear = 0
-                    for u in range(nt):
-                        dx = tx[u] - xj
-                        dy = ty[u] - yj
-                        dz = tz[u] - zj
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if mode == PAIR_MEAN:
-                            sup = th[u] + hj
-                        else:
-                            sup = 2.0 * max(th[u], hj)
-                        far = r2 >= sup * sup and r2 > 0.0
-                        rinv = 1.0 / np.sqrt(r2) if far else 0.0
-                        mr = mj * rinv
-                        mr3 = mr * rinv * rinv
-                        ph[u] -= mr
-                        ax[u] -= mr3 * dx
-                        ay[u] -= mr3 * dy
-                        az[u] -= mr3 * dz
-                        nnear += 0 if far else 1
-                    if nnear == 0:
-                        continue
-                    zoj = szo[j] if use_zeta else 0.0
-                    for u in range(nt):
-                        if tslot[u] == j:
-                            continue
-                        dx = tx[u] - xj
-                        dy = ty[u] - yj
-                        dz = tz[u] - zj
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if mode == PAIR_MEAN:
-                            sup = th[u] + hj
-                        else:
-                            sup = 2.0 * max(th[u], hj)
-                        if r2 >= sup * sup and r2 > 0.0:
-                            continue
-                        if r2 == 0.0 and th[u] == 0.0 and hj == 0.0:
-                            continue
-                        f, p = _pair(dx, dy, dz, r2, th[u], hj, mj, tzo[u], zoj, mode, use_zeta)
-                        ax[u] -= f * dx
-                        ay[u] -= f * dy
-                        az[u] -= f * dz
-                        ph[u] += p
+                softened_leaf(lbuf[t, 0], lbuf[t, 1], spos, sh, smass, szo, use_zeta, mode, tx, ty,
+                              tz, th, tzo, tslot, nt, ax, ay, az, ph)
             if nfar > 0:
                 for u in range(nt):
                     p, gx, gy, gz = local_eval(gloc, tx[u] - cg[0], ty[u] - cg[1], tz[u] - cg[2])
@@ -662,12 +562,4 @@ def walk_groups4(nodef, nodei, ncoef, spos, smass, sh, szo, use_zeta, sact,
                     ax[u] += gx
                     ay[u] += gy
                     az[u] += gz
-            for u in range(nt):
-                k = tslot[u]
-                out_acc[k, 0] = ax[u]
-                out_acc[k, 1] = ay[u]
-                out_acc[k, 2] = az[u]
-                out_pot[k] = ph[u]
-                out_nint[k, 0] = nn + nq
-                out_nint[k, 1] = npairs
-                out_nint[k, 2] = nfar
+            write_targets(tslot, nt, ax, ay, az, ph, nn + nq, npairs, nfar, out_acc, out_pot, out_nint)
