@@ -212,3 +212,28 @@ def test_run_with_multipole_order_4():
     a2, _ = accelerations(pos, mass, h, theta=0.9, active=active, leaf_size=8)
     assert (np.percentile(rel_err(a2[idx], ref), 99)
             > 3 * np.percentile(rel_err(acc[idx], ref), 99))
+
+
+def test_generated_moment_kernels():
+    """_moment_kernels.py is the generator's output, and the straight-line kernels give bitwise
+    the raw moments and gradient coefficients of the index-table loops."""
+    from pathlib import Path
+
+    from cloudsph.gravity import _moment_kernels, moments4
+    from cloudsph.gravity.moments import node_moments_sorted
+    from cloudsph.tree.neighbours import take
+    from cloudsph.tree.octree import build_octree
+
+    assert Path(_moment_kernels.__file__).read_text(encoding="utf-8") == moments4.moment_kernel_source()
+    rng = np.random.default_rng(8)
+    pos = rng.normal(size=(3000, 3))
+    m = rng.random(3000)
+    tree = build_octree(pos, leaf_size=8)
+    nmass, ncom, _, _ = node_moments_sorted(tree, take(pos, tree.order), take(m, tree.order))
+    s_a, s_b, s_c, s_e = moments4.SHIFT_TABLE
+    r1 = moments4._raw_moments_tables(tree, pos, m, nmass, ncom, s_a, s_b, s_c, s_e, moments4._EXP)
+    r2 = moments4.raw_moments4(tree, pos, m, nmass, ncom)
+    assert np.array_equal(r1, r2)
+    g_row, g_raw, g_c = moments4.GRAD_TABLE
+    assert np.array_equal(moments4._grad_coeffs(r1, g_row, g_raw, g_c, moments4.NGRAD),
+                          moments4.gradient_coefficients4(r2))
