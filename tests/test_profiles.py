@@ -163,21 +163,70 @@ def test_sink_history_from_the_table_starts_at_formation(tmp_path, capsys):
     from cloudsph.analysis.profiles import sink_history_from_table
 
     d, _ = _run(tmp_path)
-    # sink 7 forms at 0.9025 Myr with 0.5 Msun and accretes; sink 9 forms later and is merged
-    # away after 0.96 Myr (no rows after it)
+    # sink 7 forms at 0.9025 Myr with 0.5 Msun and accretes; sink 9 forms later; at 0.98 Myr a
+    # complete (snapshot) record -- sink 7's mass unchanged, written only because it is one --
+    # lacks sink 9: merged away after its last row at 0.96 Myr
     _sinks_csv(d / "sinks.csv", [(0.9025, 7, 0.5), (0.91, 7, 0.8), (0.95, 7, 1.2), (0.95, 9, 0.1),
-                                 (0.96, 9, 0.3), (1.0, 7, 2.0)])
+                                 (0.96, 9, 0.3), (0.98, 7, 1.2), (1.0, 7, 2.0)])
     hist = sink_history_from_table(d / "sinks.csv")
     assert list(hist.ids) == [7, 9]
-    np.testing.assert_array_equal(hist.time_myr, [0.9025, 0.91, 0.95, 0.96, 1.0])
-    np.testing.assert_array_equal(hist.mass[:, 0], [0.5, 0.8, 1.2, 1.2, 2.0])
-    np.testing.assert_array_equal(hist.mass[:, 1], [np.nan, np.nan, 0.1, 0.3, np.nan])
-    np.testing.assert_allclose(hist.total, [0.5, 0.8, 1.3, 1.5, 2.0], rtol=1e-15)
+    np.testing.assert_array_equal(hist.time_myr, [0.9025, 0.91, 0.95, 0.96, 0.98, 1.0])
+    np.testing.assert_array_equal(hist.mass[:, 0], [0.5, 0.8, 1.2, 1.2, 1.2, 2.0])
+    np.testing.assert_array_equal(hist.mass[:, 1], [np.nan, np.nan, 0.1, 0.3, np.nan, np.nan])
+    np.testing.assert_allclose(hist.total, [0.5, 0.8, 1.3, 1.5, 1.2, 2.0], rtol=1e-15)
     np.testing.assert_array_equal(hist.formation_time_myr, [0.9025, 0.95])
     np.testing.assert_array_equal(hist.formation_mass_msun, [0.5, 0.1])
     # the command takes the table over the snapshots
     assert main(["plot", "sinks", str(d), "--data", str(tmp_path / "s.npz"),
                  "-o", str(tmp_path / "s.png")]) == 0
     saved = np.load(tmp_path / "s.npz")
-    assert saved["formation_time_myr"][0] == 0.9025 and saved["mass_msun"].shape == (5, 2)
+    assert saved["formation_time_myr"][0] == 0.9025 and saved["mass_msun"].shape == (6, 2)
     assert "2 sinks, 2 Msun at t = 1 Myr" in capsys.readouterr().out
+
+
+def test_sink_history_from_the_table_of_a_run_stopped_between_snapshots(tmp_path, capsys):
+    """A sink without a row at the table's last time is not gone: a run stopped (SIGTERM) between
+    snapshots ends on a sink-step record that lists only the sinks whose mass changed. A sink is
+    gone only from a complete record (a snapshot's) that lacks it."""
+    from cloudsph.analysis.profiles import sink_history_from_table, snapshot_times_myr
+
+    d = tmp_path / "run"
+    d.mkdir()
+    gas = _gas(60)
+    code_t = [0.5, 1.0, 1.5]  # snapshots 0..2; the run is stopped at code time 1.7
+    t_myr = [units.code_to_myr(t) for t in code_t]
+    t_stop = units.code_to_myr(1.7)
+    for i, t in enumerate(code_t):
+        sinks = SinkParticles.empty(3 if i == 1 else 2)
+        sinks.ids[:] = [3, 5, 8][: sinks.n] if i < 2 else [3, 5]
+        write_snapshot(d / snapshot_name(i), gas, sinks, t)
+    assert np.array_equal(snapshot_times_myr(snapshot_files(d)), t_myr)
+    rows = [
+        (t_myr[0] * 0.9, 3, 1.0),                          # formations
+        (t_myr[0] * 0.9, 5, 2.0),
+        (t_myr[0], 3, 1.0), (t_myr[0], 5, 2.0),            # snapshot 0: both unchanged
+        (t_myr[0] * 1.5, 8, 0.5),                          # sink 8 forms
+        (t_myr[1], 3, 1.5), (t_myr[1], 5, 2.5), (t_myr[1], 8, 0.7),  # snapshot 1: all grew
+        (t_myr[1] * 1.2, 5, 3.5),                          # sink 8 merges into sink 5 (+0.7 +0.3)
+        (t_myr[2], 3, 1.6), (t_myr[2], 5, 3.6),            # snapshot 2: all grew, no sink 8
+        (t_stop, 5, 4.0),                                  # stopped here: only sink 5 grew
+    ]
+    _sinks_csv(d / "sinks.csv", rows)
+    hist = sink_history_from_table(d / "sinks.csv")
+    assert list(hist.ids) == [3, 5, 8]
+    times = sorted({r[0] for r in rows})
+    np.testing.assert_array_equal(hist.time_myr, times)
+    nan = np.nan
+    np.testing.assert_array_equal(hist.mass[:, 0], [1.0, 1.0, 1.0, 1.5, 1.5, 1.6, 1.6])
+    np.testing.assert_array_equal(hist.mass[:, 1], [2.0, 2.0, 2.0, 2.5, 3.5, 3.6, 4.0])
+    # sink 8: gone from snapshot 2 on (known only from the snapshot times: every sink grew there)
+    np.testing.assert_array_equal(hist.mass[:, 2], [nan, nan, 0.5, 0.7, 0.7, nan, nan])
+    # 1.6 + 4.0: sink 3 has no row at the last time and is still there
+    assert hist.total[-1] == pytest.approx(5.6, rel=1e-15)
+    # the table alone (no snapshot times): snapshot 0 is known complete (unchanged rows), the
+    # merge is not -- sink 8 keeps its last mass
+    alone = sink_history_from_table(d / "sinks.csv", complete_times_myr=())
+    np.testing.assert_array_equal(alone.mass[:, :2], hist.mass[:, :2])
+    np.testing.assert_array_equal(alone.mass[:, 2], [nan, nan, 0.5, 0.7, 0.7, 0.7, 0.7])
+    assert main(["plot", "sinks", str(d), "-o", str(tmp_path / "s.png")]) == 0
+    assert f"3 sinks, 5.6 Msun at t = {t_stop:.4g} Myr" in capsys.readouterr().out

@@ -11,7 +11,8 @@
   particles against time.
 * :func:`sink_history_from_table` -- Fig. 5.27: every sink's mass against time from the run's
   ``sinks.csv`` (a row at formation, after every accretion step and at every snapshot), so the
-  curve starts at the formation time and mass; :func:`sink_history` reads the snapshots'
+  curve starts at the formation time and mass, and a sink is gone only where a complete record
+  (a snapshot's) lacks it; :func:`sink_history` reads the snapshots'
   PartType5 instead (runs without the table).
 * :func:`collision_axis` -- the (y, z) of the collision axis of a run, the default centre of the
   profiles.
@@ -230,11 +231,38 @@ def sink_history(files) -> SinkHistory:
                        first_mass)
 
 
-def sink_history_from_table(path) -> SinkHistory:
-    """Fig. 5.27 from ``sinks.csv``: each sink's mass from its formation row to its last row.
+def snapshot_times_myr(files) -> np.ndarray:
+    """The times [Myr] of snapshot files, from their headers only (no particle data read)."""
+    from cloudsph import units
+    from cloudsph.io.snapshot import open_cloudsph_file
 
-    The table has a row whenever a sink's mass changes and at every snapshot, so between rows a
-    mass is constant (carried forward); after a sink's last row (merged away) it is NaN.
+    times = []
+    for f in files:
+        with open_cloudsph_file(f, "snapshot") as h5:
+            try:
+                times.append(units.code_to_myr(float(h5["Header"].attrs["Time"])))
+            except (KeyError, OSError) as exc:
+                raise InputError(f"snapshot {f}: Header/Time unreadable: {exc}") from None
+    return np.asarray(times, dtype=np.float64)
+
+
+def sink_history_from_table(path, complete_times_myr=None) -> SinkHistory:
+    """Fig. 5.27 from ``sinks.csv``: each sink's mass from its formation row on.
+
+    What the table records (:mod:`cloudsph.sinks.history`, written by
+    :mod:`cloudsph.driver.sinklog`): a row when a sink forms, a row whenever its mass has changed
+    since its last row (the records after sink steps, which list only the sinks that changed), and
+    at every snapshot a row for every sink present (a *complete* record). Between rows a mass is
+    constant and is carried forward. A sink merged away (:mod:`cloudsph.sinks.merging`, the only
+    way a sink disappears) gets no further rows, so the table says a sink is gone only through a
+    complete record later than its last row that lacks it; from that record on its mass is NaN.
+    A sink merely without a row at some time -- in particular at the table's last time when a run
+    was stopped between snapshots (SIGTERM, a killed run) -- keeps its last mass.
+
+    Complete record times: the ``complete_times_myr`` at which the table has rows -- by default
+    (None) the times of the ``snapshot_NNNN.hdf5`` files in the table's directory (the run
+    directory; none there: none) -- and every time at which some sink has a row with the same mass
+    as its previous row (only a complete record writes a sink whose mass did not change).
     """
     from cloudsph.sinks.history import read_sink_history
 
@@ -246,17 +274,29 @@ def sink_history_from_table(path) -> SinkHistory:
                          "writes") from None
     if table["t_myr"].size == 0:
         raise InputError(f"sink history {path}: no rows; this run formed no sinks")
+    if complete_times_myr is None:
+        snaps = [p for p in path.parent.iterdir() if _SNAP_RE.match(p.name)]
+        complete_times_myr = snapshot_times_myr(snaps)
     times = np.unique(table["t_myr"])
     ids = np.unique(table["sink_id"])
-    mass = np.full((times.size, ids.size), np.nan)
-    formed_t, formed_m = np.empty(ids.size), np.empty(ids.size)
-    for k, sid in enumerate(ids):
+    per_sink = []
+    complete = [t for t in np.asarray(complete_times_myr, dtype=np.float64).ravel()
+                if np.any(times == t)]
+    for sid in ids:
         rows = table["sink_id"] == sid
         t, m = table["t_myr"][rows], table["mass_msun"][rows]
         order = np.argsort(t, kind="stable")
         t, m = t[order], m[order]
+        per_sink.append((t, m))
+        complete.extend(t[1:][m[1:] == m[:-1]].tolist())
+    complete = np.unique(np.asarray(complete, dtype=np.float64))
+    mass = np.full((times.size, ids.size), np.nan)
+    formed_t, formed_m = np.empty(ids.size), np.empty(ids.size)
+    for k, (t, m) in enumerate(per_sink):
         formed_t[k], formed_m[k] = t[0], m[0]
-        alive = (times >= t[0]) & (times <= t[-1])
+        later = complete[complete > t[-1]]  # complete records after its last row: it is not in them
+        gone = later[0] if later.size else np.inf
+        alive = (times >= t[0]) & (times < gone)
         last_row = np.searchsorted(t, times[alive], side="right") - 1
         mass[alive, k] = m[last_row]
     return SinkHistory(times, ids, mass, formed_t, formed_m)
