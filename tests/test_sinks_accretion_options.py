@@ -79,8 +79,9 @@ def test_inner_fraction_and_most_bound_owner():
 
 
 def test_config_keys_reach_the_engine():
-    """The accretion keys reach SinkParams (inner_fraction: times R_sink); unset keys keep the defaults and stay out of the
-    config dump (so the physics hash of existing configs is unchanged)."""
+    """The accretion keys reach SinkParams (inner_fraction: times R_sink); unset keys keep the
+    defaults and stay out of the config dump (so the physics hash of existing configs is
+    unchanged)."""
     from types import SimpleNamespace
 
     from cloudsph import engine

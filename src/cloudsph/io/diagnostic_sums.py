@@ -26,8 +26,9 @@ BLOCK = 256
 
 @njit(cache=True, fastmath=False)
 def _gas_sums(mass, position, velocity, acceleration, energy, dudt, since, out):
-    """Add the terms of particles (gas, or sinks with u = 0) to ``out`` = [2 E_kin, E_therm, p_x, p_y, p_z, L_x, L_y, L_z].
-    ``since`` (t - t_begin per particle) of length 0: the stored, unpredicted v and u."""
+    """Add the terms of particles (gas, or sinks with u = 0) to ``out`` = [2 E_kin, E_therm,
+    p_x, p_y, p_z, L_x, L_y, L_z]. ``since`` (t - t_begin per particle) of length 0: the stored,
+    unpredicted v and u."""
     n = mass.shape[0]
     predicted = since.shape[0] == n
     part = np.zeros(8)
