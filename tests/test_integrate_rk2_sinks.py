@@ -11,7 +11,6 @@ import pytest
 
 from cloudsph import units
 from cloudsph.errors import NotImplementedPhysicsError
-from cloudsph.gravity import direct_accelerations
 from cloudsph.ics.standard_tests import cubic_lattice
 from cloudsph.integrate import sink_step, stepper
 from cloudsph.integrate.stepper import HydroParams
@@ -22,17 +21,7 @@ from cloudsph.sph.eos import EOSParams
 from cloudsph.sph.forces import ForceParams
 from cloudsph.sph.viscosity import ViscosityParams
 from cloudsph.state import GasParticles, SinkParticles
-
-
-def direct_gravity(x, m, h, active, extra_sources=None):
-    """Exact softened self-gravity of the active particles (plus the sinks as extra sources)."""
-    idx = np.flatnonzero(active)
-    a, p = direct_accelerations(x, m, h, targets=idx, extra_sources=extra_sources)
-    acc = np.zeros((len(m), 3))
-    pot = np.zeros(len(m))
-    acc[idx] = a
-    pot[idx] = p
-    return acc, pot
+from test_sinks_integrate import direct_gravity  # exact softened gravity plus the sinks
 
 
 def _cloud(spacing=0.25, jitter=0.02, seed=2):

@@ -624,8 +624,11 @@ def predict(vel, acc, u, dudt, t_begin, t, tick, with_u):
     return vp, up
 
 
-def _next_block_time(gas, st, extension):
-    t_gas = int(st.t_end.min()) if gas.n else _NO_TIME
+def _next_block_time(gas, st, extension, t_gas=None):
+    """The earliest of the gas's next block time (``t_gas``; None: min t_end_i) and the
+    extension's next time."""
+    if t_gas is None:
+        t_gas = int(st.t_end.min()) if gas.n else _NO_TIME
     t_ext = extension.next_time(st) if extension is not None else None
     t_next = t_gas if t_ext is None else min(t_gas, int(t_ext))
     if t_next == _NO_TIME:
@@ -786,19 +789,14 @@ def _cut_rk2(st, idx, t_stop):
     st.t_end[idx] = t_stop
 
 
-def _rk2_next_time(st, phase, extension=None):
+def _rk2_next_time(gas, st, phase, extension=None):
     """Earliest block time of the block RK2: the midpoint of a step before its midpoint
     evaluation, else its end; or the extension's next time when that is earlier."""
     t_gas = _NO_TIME
     if phase.shape[0]:
         mid = st.t_begin + (st.t_end - st.t_begin) // 2
         t_gas = int(np.where(phase == 0, mid, st.t_end).min())
-    t_ext = extension.next_time(st) if extension is not None else None
-    t_next = t_gas if t_ext is None else min(t_gas, int(t_ext))
-    if t_next == _NO_TIME:
-        raise InputError("step: got no gas particles and no other bodies; allowed: at least one "
-                         "particle")
-    return t_next
+    return _next_block_time(gas, st, extension, t_gas)
 
 
 def _step_rk2_block(gas, st, params, t_stop_int, gravity, extension=None):
@@ -820,7 +818,7 @@ def _step_rk2_block(gas, st, params, t_stop_int, gravity, extension=None):
                               config_keys=("timestep.spare_levels",), advice="more spare levels")
     tick = st.tick
     barotropic = eos_mod.is_barotropic(params.eos)
-    t_next = _rk2_next_time(st, rk.phase, extension)
+    t_next = _rk2_next_time(gas, st, rk.phase, extension)
     if t_next > t_stop_int:
         raise InputError(f"t_stop: got {t_stop_int} ticks before the next block time {t_next}")
     dt = (t_next - st.t_int) * tick
