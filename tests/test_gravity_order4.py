@@ -234,6 +234,9 @@ def test_generated_moment_kernels():
     r1 = moments4._raw_moments_tables(tree, pos, m, nmass, ncom, s_a, s_b, s_c, s_e, moments4._EXP)
     r2 = moments4.raw_moments4(tree, pos, m, nmass, ncom)
     assert np.array_equal(r1, r2)
+    # the solver's variant over the tree-order copies: bitwise the same
+    r3 = moments4.raw_moments4_sorted(tree, take(pos, tree.order), take(m, tree.order), nmass, ncom)
+    assert np.array_equal(r1, r3)
     g_row, g_raw, g_c = moments4.GRAD_TABLE
     assert np.array_equal(moments4._grad_coeffs(r1, g_row, g_raw, g_c, moments4.NGRAD),
                           moments4.gradient_coefficients4(r2))

@@ -25,9 +25,8 @@ from cloudsph.gravity import walk4
 from cloudsph.gravity.direct import direct_sum
 from cloudsph.gravity.fmm import FMM_LEAF_SIZE, fmm_forces, pack_fmm_nodes
 from cloudsph.gravity.moments import node_moments_sorted
-from cloudsph.gravity.moments4 import gradient_coefficients4, raw_moments4
+from cloudsph.gravity.moments4 import gradient_coefficients4, raw_moments4_sorted
 from cloudsph.gravity.taylor import KERNEL_ORDERS as LOCAL_ORDERS
-from cloudsph.gravity.taylor import source_coefficients
 from cloudsph.gravity.walk import (
     CRIT_BH,
     CRIT_ERROR,
@@ -395,9 +394,9 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
         out_acc = np.empty((order.shape[0], 3))
         out_pot = np.empty(order.shape[0])
         out_nint = np.empty((order.shape[0], 3), dtype=np.int64)
-        raw = raw_moments4(tree, src_pos, src_m, nmass, ncom)
+        raw = raw_moments4_sorted(tree, spos, sm, nmass, ncom)
         with parallel_chunksize(4):
-            nm2l = walk_fmm(nodef, nodei, gradient_coefficients4(raw), source_coefficients(raw),
+            nm2l = walk_fmm(nodef, nodei, gradient_coefficients4(raw), raw,
                             spos, sm, sh, sact, groups, float(theta), int(direct_leaf_max),
                             float(theta_cell), int(local_order), out_acc, out_pot, out_nint,
                             int(near_block))
@@ -410,7 +409,7 @@ def accelerations(positions, masses, smoothing_lengths, theta=0.45, quadrupole=T
         out_acc = np.empty((order.shape[0], 3))
         out_pot = np.empty(order.shape[0])
         out_nint = np.empty((order.shape[0], 3), dtype=np.int64)
-        ncoef = gradient_coefficients4(raw_moments4(tree, src_pos, src_m, nmass, ncom))
+        ncoef = gradient_coefficients4(raw_moments4_sorted(tree, spos, sm, nmass, ncom))
         with parallel_chunksize(4):
             walk_groups4(nodef, nodei, ncoef, spos, sm, sh, szo, use_zeta, sact, amod_sorted,
                          groups, _CRIT[criterion], float(theta), float(alpha), mode,

@@ -142,11 +142,14 @@ def tables(p):
     return dtab, m2l, mono, l2l, ev, nk
 
 
+#: the factors ``(-1)^|n| / n!`` of the raw moments M_n (moments4's RAW layout) in (T1)
+SOURCE_FACTORS = np.array([(-1.0) ** sum(n) / _fact(n) for n in RAW])
+
+
 def source_coefficients(raw):
     """``(-1)^|n| M_n / n!`` of every node (rows of raw moments in moments4's RAW layout), the
     source factors of (T1)."""
-    f = np.array([(-1.0) ** sum(n) / _fact(n) for n in RAW])
-    return np.ascontiguousarray(raw * f[None, :])
+    return np.ascontiguousarray(raw * SOURCE_FACTORS[None, :])
 
 
 @njit(cache=True, fastmath=False, inline="always")

@@ -58,6 +58,7 @@ from cloudsph.gravity._taylor_kernels import (
     m2lb6,
 )
 from cloudsph.gravity.moments4 import NGRAD
+from cloudsph.gravity.taylor import SOURCE_FACTORS
 from cloudsph.gravity.walk import (
     F_COM,
     F_DIAG2,
@@ -145,8 +146,12 @@ def node_radius(nodef, nodei, spos, rad, i):
 
 
 @njit(cache=True, fastmath=False)
-def downward(nodef, nodei, spos, sact, isgroup, mt, cen, rad, theta_m, p, nk, theta_low, batch):
-    """The top-down pass (module docstring): returns (local expansions ``loc`` of the visited
+def downward(nodef, nodei, spos, sact, isgroup, raw, fsrc, cen, rad, theta_m, p, nk, theta_low,
+             batch):
+    """The top-down pass (module docstring). The sources' factors of (T1) are
+    ``raw[j] * fsrc`` (the raw moments times ``taylor.source_coefficients``' factors, formed here
+    for the accepted sources only: bitwise that function's products, without its pass over all
+    nodes). Returns (local expansions ``loc`` of the visited
     nodes, node i's in row ``lrow[i]`` (-1: not visited), valid for the target groups; the
     pending lists ``pend``, node i's in ``pend[pst[i]:pen[i]]``;
     the number of M2L terms)."""
@@ -172,7 +177,8 @@ def downward(nodef, nodei, spos, sact, isgroup, mt, cen, rad, theta_m, p, nk, th
     sp = 0
     root = np.zeros(1, dtype=np.int64)
     # the accepted sources of the node being visited, batched for m2lb (columns)
-    nmt = mt.shape[1]
+    nmt = raw.shape[1]
+    mrow = np.empty(nmt)
     bcap = 256
     bx = np.empty(bcap)
     by = np.empty(bcap)
@@ -256,19 +262,22 @@ def downward(nodef, nodei, spos, sact, isgroup, mt, cen, rad, theta_m, p, nk, th
                 d2 = node_box_d2(nodef, j, ax0, ax1, ax2, bx0, bx1, bx2)
                 rs = ha + nodef[j, F_HMAX]
                 ok = d2 > rs * rs
+            if ok and (w * w < thl2 * r2 or not batch):
+                for q in range(nmt):
+                    mrow[q] = raw[j, q] * fsrc[q]
             if ok:
                 if w * w < thl2 * r2:
                     # well inside the acceptance: the order-4 terms of (T1) suffice (the
                     # first 35 coefficients; the layouts of all orders share their start)
-                    m2l4(li, mt[j], rx, ry, rz)
+                    m2l4(li, mrow, rx, ry, rz)
                 elif not batch:
                     # one source at a time (the reference order of the sums)
                     if p == 4:
-                        m2l4(li, mt[j], rx, ry, rz)
+                        m2l4(li, mrow, rx, ry, rz)
                     elif p == 5:
-                        m2l5(li, mt[j], rx, ry, rz)
+                        m2l5(li, mrow, rx, ry, rz)
                     else:
-                        m2l6(li, mt[j], rx, ry, rz)
+                        m2l6(li, mrow, rx, ry, rz)
                 else:
                     if nb >= bcap:
                         bcap *= 2
@@ -280,7 +289,7 @@ def downward(nodef, nodei, spos, sact, isgroup, mt, cen, rad, theta_m, p, nk, th
                     by[nb] = ry
                     bz[nb] = rz
                     for q in range(nmt):
-                        bm[q, nb] = mt[j, q]
+                        bm[q, nb] = raw[j, q] * fsrc[q]
                     nb += 1
                 nm2l += 1
             elif nodef[j, F_LEAF] == 0.0 and bbj > rai:
@@ -444,15 +453,15 @@ def near_groups(nodef, nodei, ncoef, spos, smass, sh, sact, groups, theta, direc
                 write_targets(tslot, nt, ax, ay, az, ph, nn, npairs, pen[g] - pst[g], out_acc, out_pot, out_nint)
 
 
-def walk_fmm(nodef, nodei, ncoef, mt, spos, smass, sh, sact, groups, theta, direct_leaf_max,
+def walk_fmm(nodef, nodei, ncoef, raw, spos, smass, sh, sact, groups, theta, direct_leaf_max,
              theta_m, p, out_acc, out_pot, out_nint, near_block=0):
-    """The downward pass and the groups' near fields (module docstring); returns the number of
-    M2L terms."""
+    """The downward pass and the groups' near fields (module docstring; ``raw`` the nodes' raw
+    moments, moments4.py); returns the number of M2L terms."""
     nk = (p + 1) * (p + 2) * (p + 3) // 6
     cen, rad = node_geometry(nodef)
     isgroup = np.zeros(nodei.shape[0], dtype=np.bool_)
     isgroup[groups] = True
-    loc, lrow, pend, pst, pen, nm2l, ntest = downward(nodef, nodei, spos, sact, isgroup, mt, cen, rad,
+    loc, lrow, pend, pst, pen, nm2l, ntest = downward(nodef, nodei, spos, sact, isgroup, raw, SOURCE_FACTORS, cen, rad,
                                          float(theta_m), int(p), nk, float(THETA_LOW),
                                          bool(M2L_BATCH))
     near_groups(nodef, nodei, ncoef, spos, smass, sh, sact, groups, float(theta),
