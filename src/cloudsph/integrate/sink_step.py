@@ -99,7 +99,12 @@ from cloudsph.integrate.stepper import GravityCallback, HydroParams, IntegratorS
 from cloudsph.integrate.timestep import levels_for
 from cloudsph.sinks.accretion import accrete, relative
 from cloudsph.sinks.creation import form_sinks
-from cloudsph.sinks.gravity import gas_on_sinks, sink_accelerations, sink_sink_gravity
+from cloudsph.sinks.gravity import (
+    _field_serial,
+    gas_on_sinks,
+    sink_accelerations,
+    sink_sink_gravity,
+)
 from cloudsph.sinks.merging import merge_sinks
 from cloudsph.sinks.near import near_sinks
 from cloudsph.sinks.params import SinkParams
@@ -107,6 +112,7 @@ from cloudsph.sinks.timestep import (
     ETA_ORBIT,
     FORCE_FACTOR,
     acceleration_timesteps,
+    min_inner_timestep,
     orbit_timesteps,
     sink_timesteps,
 )
@@ -221,28 +227,63 @@ def inner_timestep(positions, masses, softening, acc_ss, eta=ETA_ORBIT,
     return float(dt.min()) if dt.size else math.inf
 
 
+@njit(cache=True, fastmath=False)
+def _subcycle_kernel(position, velocity, masses, soft, span, eta, force_factor):
+    """The loop of :func:`subcycle_sinks`, compiled: the same float operations in the same order
+    as the former Python loop (:func:`inner_timestep`'s criteria through
+    :func:`cloudsph.sinks.timestep.min_inner_timestep`, the sink-sink field through
+    :func:`cloudsph.sinks.gravity._field_serial`, the gather loop of ``sink_sink_gravity``), so
+    the same bits (tested)."""
+    acc, pot = _field_serial(position, soft, position, masses, soft, True, 0)
+    rem = span
+    n_steps = 0
+    while rem > 0.0:
+        dt_in = min_inner_timestep(position, masses, soft, acc, eta, force_factor)
+        if not np.isfinite(dt_in):
+            n = 1
+        else:
+            n = max(1, math.ceil(rem / dt_in))
+        delta = rem / n
+        half = 0.5 * delta
+        for i in range(position.shape[0]):
+            for k in range(3):
+                velocity[i, k] += acc[i, k] * half
+        for i in range(position.shape[0]):
+            for k in range(3):
+                position[i, k] += velocity[i, k] * delta
+        acc, pot = _field_serial(position, soft, position, masses, soft, True, 0)
+        for i in range(position.shape[0]):
+            for k in range(3):
+                velocity[i, k] += acc[i, k] * half
+        rem = rem - delta if n > 1 else 0.0
+        n_steps += 1
+    return acc, pot, n_steps
+
+
 def subcycle_sinks(position, velocity, masses, softening, span, eta=ETA_ORBIT,
                    force_factor=FORCE_FACTOR):
     """The inner loop of the sub-cycled sink integrator (module docstring): KDK steps of the
     sinks' mutual gravity alone over ``span`` (code time), in place on ``position`` and
     ``velocity``; each step delta = remaining / ceil(remaining / dt_in) with dt_in of the
-    configuration at its start (:func:`inner_timestep`). Returns (acc_ss, pot_ss, steps) at the
+    configuration at its start (:func:`inner_timestep`). One compiled kernel
+    (:func:`_subcycle_kernel`, no Python per sub-step). Returns (acc_ss, pot_ss, steps) at the
     end."""
-    soft = np.broadcast_to(np.asarray(softening, dtype=np.float64), (position.shape[0],))
-    acc, pot = sink_sink_gravity(position, masses, soft)
-    rem = float(span)
-    n_steps = 0
-    while rem > 0.0:
-        dt_in = inner_timestep(position, masses, soft, acc, eta, force_factor)
-        n = 1 if not math.isfinite(dt_in) else max(1, math.ceil(rem / dt_in))
-        delta = rem / n
-        velocity += acc * (0.5 * delta)
-        position += velocity * delta
-        acc, pot = sink_sink_gravity(position, masses, soft)
-        velocity += acc * (0.5 * delta)
-        rem = rem - delta if n > 1 else 0.0
-        n_steps += 1
-    return acc, pot, n_steps
+    s = position.shape[0]
+    if not (float(eta) > 0):
+        raise InputError(f"eta_orbit: got {eta}; allowed: > 0")
+    soft = np.ascontiguousarray(np.broadcast_to(np.asarray(softening, dtype=np.float64), (s,)))
+    m = np.ascontiguousarray(masses, dtype=np.float64)
+    pos_c = position.flags.c_contiguous and position.dtype == np.float64
+    vel_c = velocity.flags.c_contiguous and velocity.dtype == np.float64
+    pos = position if pos_c else np.ascontiguousarray(position, dtype=np.float64)
+    vel = velocity if vel_c else np.ascontiguousarray(velocity, dtype=np.float64)
+    acc, pot, n_steps = _subcycle_kernel(pos, vel, m, soft, float(span), float(eta),
+                                         float(force_factor))
+    if not pos_c:
+        position[...] = pos
+    if not vel_c:
+        velocity[...] = vel
+    return acc, pot, int(n_steps)
 
 
 def _sink_levels(st: IntegratorState, sst: SinkIntegratorState, sinks: SinkParticles,

@@ -20,6 +20,10 @@ A sink takes the smallest of
 from __future__ import annotations
 
 import numpy as np
+from llvmlite import ir
+from numba import njit
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from cloudsph.boundaries import Box
 from cloudsph.errors import InputError
@@ -29,6 +33,62 @@ from cloudsph.tree.neighbours import ball_neighbours
 
 ETA_ORBIT = 0.02
 FORCE_FACTOR = 0.25
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (IEEE 754 fused multiply-add, LLVM's ``llvm.fma.f64``)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        d = ir.DoubleType()
+        fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(d, [d, d, d]),
+                                            "llvm.fma.f64")
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True, fastmath=False)
+def norm3(dx, dy, dz):
+    """|d| with the bits of ``np.linalg.norm`` of a 3-vector here: numpy's ``x.dot(x)`` goes to
+    OpenBLAS's ``ddot``, whose short-vector loop is the fused chain
+    ``fma(dz, dz, fma(dy, dy, dx * dx))`` (checked bit for bit on 10^5 random vectors in
+    tests/test_sinks_subcycle.py), then the square root."""
+    return np.sqrt(_fma(dz, dz, _fma(dy, dy, dx * dx)))
+
+
+@njit(cache=True, fastmath=False)
+def norm3_einsum(ax, ay, az):
+    """|a| with the bits of ``np.sqrt(np.einsum("ij,ij->i", a, a))`` for 3-vectors here
+    (numpy's two-lane sum: ``(ax^2 + az^2) + ay^2``; checked in tests/test_sinks_subcycle.py)."""
+    return np.sqrt((ax * ax + az * az) + ay * ay)
+
+
+@njit(cache=True, fastmath=False)
+def min_inner_timestep(pos, m, h, acc, eta, force_factor):
+    """``min_s min(eta t_orb(s), C_a sqrt(h_s / |a_s|))``: the minimum of
+    :func:`orbit_timesteps` (pair rule "mean", G = 1) and :func:`acceleration_timesteps` with the
+    same arithmetic, compiled (no Python per sink pair); inf when neither bounds the step, 0 when
+    two unsoftened sinks coincide."""
+    s = pos.shape[0]
+    dt = np.inf
+    for a in range(s):
+        for b in range(s):
+            if a == b:
+                continue
+            r = norm3(pos[a, 0] - pos[b, 0], pos[a, 1] - pos[b, 1], pos[a, 2] - pos[b, 2])
+            hab = 0.5 * (h[a] + h[b])
+            if r == 0.0 and hab == 0.0:
+                return 0.0
+            w2 = (m[a] + m[b]) * force_over_r(r, hab)
+            if w2 > 0:
+                dt = min(dt, eta / np.sqrt(w2))
+    for a in range(s):
+        am = norm3_einsum(acc[a, 0], acc[a, 1], acc[a, 2])
+        if am > 0:
+            dt = min(dt, force_factor * np.sqrt(h[a] / am))
+    return dt
 
 
 def orbit_timesteps(positions, masses, softening, eta=ETA_ORBIT, pair_softening="mean", G=1.0):
