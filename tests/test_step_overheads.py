@@ -97,3 +97,23 @@ def test_check_state_finds_the_particles_at_fault():
     state.gas.internal_energy[13] = -1e-3
     with pytest.raises(SimulationError, match="internal_energy: negative for 1 gas particles"):
         check_state(state)
+
+
+def test_near_sinks_box_skip_keeps_the_particles_on_the_sphere():
+    """Open box: particles just inside / on / just outside a sink's radius along each axis and
+    diagonal (the bounding-box skip of ``_near`` must not drop any that the distance test takes)."""
+    centre = np.array([0.3, -1.7, 12.5])
+    r = 0.00202
+    dirs = np.vstack([np.eye(3), -np.eye(3), np.ones((1, 3)) / np.sqrt(3.0)])
+    pts = []
+    for f in (1.0 - 4e-16, 1.0 - 1e-12, 1.0, 1.0 + 1e-12, 0.5):
+        pts.append(centre + f * r * dirs)
+    pos = np.vstack(pts + [centre[None, :] + 0.9 * r * dirs[:1], centre[None, :] + 5 * r])
+    sinks = np.vstack([centre, centre + [0.1, 0.0, 0.0]])
+    radius = np.array([r, 0.001])
+    ref = np.zeros(len(pos), dtype=bool)
+    for k in range(2):
+        d = pos - sinks[k]
+        ref |= np.einsum("ij,ij->i", d, d) < radius[k] ** 2
+    assert 0 < ref.sum() < len(pos)
+    np.testing.assert_array_equal(near_sinks(pos, sinks, radius), ref)

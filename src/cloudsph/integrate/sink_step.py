@@ -363,7 +363,8 @@ def _compacted(arrays: list, keep: np.ndarray) -> list:
     return out
 
 
-def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
+def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray,
+            removed: list | None = None) -> None:
     """Remove the gas particles with ``keep == False`` from ``gas`` and from every per-particle
     array of ``st``, in order (one mask for all arrays; the arrays are compacted in place and
     become views of their leading rows, :func:`_compacted`); the kept trees lose them too
@@ -374,6 +375,10 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
         raise InputError(f"keep: got shape {keep.shape}; allowed: {(n,)}")
     if keep.all():
         return
+    if removed is not None:  # the swallowed gravitating gas, for the field update
+        gone = ~keep & (gas.kind == KIND_CLOUD)
+        removed.append((gas.position[gone].copy(), gas.mass[gone].copy(),
+                        gas.smoothing_length[gone].copy()))
     step_tree.remove_particles(st, keep)  # the kept trees are pruned, not rebuilt
     names = [(gas, f.name) for f in fields(GasParticles)]
     for f in fields(IntegratorState):
@@ -427,10 +432,11 @@ def _too_close(gas_pos, gas_h, sinks: SinkParticles, sink_params: SinkParams, pe
 
 def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorState,
                      sst: SinkIntegratorState, params: HydroParams, sink_params: SinkParams,
-                     active: np.ndarray) -> bool:
+                     active: np.ndarray, removed: list | None = None) -> bool:
     """Creation from the active gas, then accretion, then merging of bound sink pairs closer than
     the merge radius, at the current time (module docstring).
-    Updates gas, st, sinks and sst in place; returns True when anything changed."""
+    Updates gas, st, sinks and sst in place; returns True when anything changed. ``removed``:
+    a list that gets ``(positions, masses, h)`` of the swallowed cloud gas of each compaction."""
     if gas.n == 0:
         return False
     box = params.box
@@ -460,7 +466,7 @@ def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorStat
             sst.potential = np.concatenate([sst.potential, np.zeros(n_new)])
             sst.n_formed += n_new
             sst.n_accreted += int(np.count_nonzero(~res.keep))
-            compact(gas, st, res.keep)
+            compact(gas, st, res.keep, removed)
             cloud = gas.kind == KIND_CLOUD
             changed = True
     # 2. accretion
@@ -474,7 +480,7 @@ def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorStat
             if not res.keep.all():
                 _assign_sinks(sinks, res.sinks)
                 sst.n_accreted += int(np.count_nonzero(~res.keep))
-                compact(gas, st, res.keep)
+                compact(gas, st, res.keep, removed)
                 changed = True
     # 3. merging of bound sink pairs closer than the merge radius
     if sinks.n >= 2 and sink_params.merge_radius_length > 0.0:
@@ -529,6 +535,47 @@ def _check(params: HydroParams, gravity):
                          "callback (gravity.enabled = true)")
 
 
+def _update_gas_field(gas, sinks, sst, sink_params, pos_before, p_gas, removed) -> None:
+    """The gas field on the sinks after an accretion, from the field before it (sub-cycling).
+
+    What changed: the swallowed particles left the gas, and the sinks that swallowed them moved
+    to the centre of mass of sink + gas (:func:`cloudsph.sinks.accretion.merge_into_sink`); the
+    masses of the sinks do not enter the field *on* them. So a sink whose position is unchanged
+    (bit for bit) gets the field before minus the terms of the swallowed particles (the same
+    pair terms, :func:`cloudsph.sinks.gravity.gas_on_sinks`), and only a moved sink is summed
+    anew over all the remaining gas: O(N S_moved + K S) instead of O(N S). Exact in exact
+    arithmetic; the subtraction rounds differently from a fresh sum (relative differences of
+    order 1e-16 |sum of the removed terms| / |a|, tested). The sink-sink part is recomputed (the
+    masses and the moved positions changed)."""
+    x_gone, m_gone, h_gone = removed
+    soft = _softening(sinks, sink_params)
+    moved = np.any(sinks.position != pos_before, axis=1)
+    a_g = sst.acc_gas.copy()
+    p_g = np.asarray(p_gas, dtype=np.float64).copy()
+    still = np.flatnonzero(~moved)
+    if still.size and x_gone.shape[0]:
+        a_r, p_r = gas_on_sinks(sinks.position[still], sinks.mass[still], soft[still],
+                                x_gone, m_gone, h_gone)
+        a_g[still] -= a_r
+        p_g[still] -= p_r
+    go = np.flatnonzero(moved)
+    if go.size:
+        a_m, p_m = gas_forces(gas, _subset_sinks(sinks, go), sink_params)
+        a_g[go] = a_m
+        p_g[go] = p_m
+    a_s, p_s = sink_sink_gravity(sinks.position, sinks.mass, soft)
+    sst.acc_gas = a_g
+    sst.acceleration, sst.potential = a_s + a_g, p_s + p_g
+
+
+def _subset_sinks(sinks: SinkParticles, idx) -> SinkParticles:
+    """The sinks ``idx`` (position and mass are what the field on them reads)."""
+    out = SinkParticles.empty(len(idx))
+    out.position[:] = sinks.position[idx]
+    out.mass[:] = sinks.mass[idx]
+    return out
+
+
 class SinkExtension(stepper.StepExtension):
     """The sinks as an extension of :func:`cloudsph.integrate.stepper.step` (module docstring):
     next time = the earliest sink step end; drift ``X += (V + A dt/2) dt``; the sinks as extra
@@ -564,17 +611,28 @@ class SinkExtension(stepper.StepExtension):
 
     def after_kick(self, gas, st, params, active, dt, t_stop):
         sinks, sst, sp = self.sinks, self.sst, self.sink_params
+        p_gas = None
         if sinks.n and sp.subcycle:
             # outer closing kick with the gas field of t' (the inner loop closed its own kicks)
-            _set_forces(gas, sinks, sst, sp)
+            a_g, p_gas = gas_forces(gas, sinks, sp)
+            a_s, p_s = sink_sink_gravity(sinks.position, sinks.mass, _softening(sinks, sp))
+            sst.acc_gas = a_g
+            sst.acceleration, sst.potential = a_s + a_g, p_s + p_gas
             sinks.velocity += sst.acc_gas * (0.5 * dt)
         elif sinks.n:
             a_new, p_new = sink_forces(gas, sinks, sp)
             sinks.velocity += (sst.acceleration + a_new) * (0.5 * dt)
             sst.acceleration, sst.potential = a_new, p_new
             sst.acc_gas = np.zeros((0, 3))
-        if form_and_accrete(gas, sinks, st, sst, params, sp, active) and sinks.n:
-            _set_forces(gas, sinks, sst, sp)
+        n_before = sinks.n
+        pos_before = sinks.position.copy()
+        removed = [] if p_gas is not None else None
+        if form_and_accrete(gas, sinks, st, sst, params, sp, active, removed) and sinks.n:
+            if (p_gas is not None and sinks.n == n_before and len(removed) == 1
+                    and sp.gas_field_update):
+                _update_gas_field(gas, sinks, sst, sp, pos_before, p_gas, removed[0])
+            else:
+                _set_forces(gas, sinks, sst, sp)
         _sink_levels(st, sst, sinks, sp, t_stop, self.eta, self.force_factor)
 
     def cut(self, st, t_stop):

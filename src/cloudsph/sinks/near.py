@@ -24,7 +24,25 @@ from cloudsph.boundaries import minimum_image
 @njit(cache=True, fastmath=False)
 def _near(gas_pos, sink_pos, radius2, period, out):
     n, s = gas_pos.shape[0], sink_pos.shape[0]
+    # the box around all the sinks' spheres on the open axes: a particle outside it on one
+    # such axis is within no sink's radius (|d_axis| >= r for every sink), so it is skipped
+    # with three comparisons instead of S distance tests; the box is widened by 1e-4 r (far more
+    # than the rounding of X +- r), so the result is the same
+    lo = np.full(3, -np.inf)
+    hi = np.full(3, np.inf)
+    if s:
+        for a in range(3):
+            if period[a] == 0.0:
+                lo[a] = np.inf
+                hi[a] = -np.inf
+                for k in range(s):
+                    r = 1.0001 * np.sqrt(radius2[k])
+                    lo[a] = min(lo[a], sink_pos[k, a] - r)
+                    hi[a] = max(hi[a], sink_pos[k, a] + r)
     for i in range(n):
+        if (gas_pos[i, 0] <= lo[0] or gas_pos[i, 0] >= hi[0] or gas_pos[i, 1] <= lo[1]
+                or gas_pos[i, 1] >= hi[1] or gas_pos[i, 2] <= lo[2] or gas_pos[i, 2] >= hi[2]):
+            continue
         for k in range(s):
             dx = minimum_image(gas_pos[i, 0] - sink_pos[k, 0], period[0])
             dy = minimum_image(gas_pos[i, 1] - sink_pos[k, 1], period[1])

@@ -149,6 +149,11 @@ class SinkParams:
     subcycle : sink-sink gravity on its own sub-steps inside each block step
         (:mod:`cloudsph.integrate.sink_step`, "Sub-cycling"); False (default): the sink orbit
         criterion is one of the sinks' block-step criteria
+    gas_field_update : with sub-cycling, the gas field on the sinks after an accretion is the
+        field before it minus the swallowed particles' terms for the sinks that did not move,
+        and a fresh sum only for the moved ones (True, default; exact up to round-off,
+        :func:`cloudsph.integrate.sink_step._update_gas_field`); False: a fresh sum for all
+        sinks (the former arithmetic, kept for bitwise comparisons)
     """
 
     radius: float
@@ -165,6 +170,7 @@ class SinkParams:
     bound_potential: str = "softened"
     inner_owner: str = "nearest"
     bound_to: str = "sink"
+    gas_field_update: bool = True
 
     def __post_init__(self):
         if self.bound_potential not in BOUND_POTENTIALS:
