@@ -117,3 +117,30 @@ def test_near_sinks_box_skip_keeps_the_particles_on_the_sphere():
         ref |= np.einsum("ij,ij->i", d, d) < radius[k] ** 2
     assert 0 < ref.sum() < len(pos)
     np.testing.assert_array_equal(near_sinks(pos, sinks, radius), ref)
+
+
+@pytest.mark.parametrize("kind", ["isothermal", "eos_b", "eos_mod"])
+def test_eos_of_all_particles_reuses_the_unchanged_rows_bit_for_bit(kind):
+    """stepper._eos_all (barotropic: only rows whose density changed are evaluated) against the
+    full evaluation: identical pressures and sound speeds over a sequence of calls that change a
+    few rows, none, all, and the number of particles (accretion)."""
+    from cloudsph.integrate import stepper
+    from cloudsph.sph.eos import EOSParams
+
+    params = SimpleNamespace(eos=EOSParams(kind=kind))
+    rng = np.random.default_rng(4)
+    rho = 10.0 ** rng.uniform(0, 12, size=3000)
+    for step in range(6):
+        if step in (1, 3):
+            rows = rng.choice(rho.size, 25, replace=False)
+            rho[rows] *= rng.uniform(0.5, 2.0, size=25)
+        elif step == 4:
+            rho = rho[rng.uniform(size=rho.size) > 0.01]  # fewer particles
+        elif step == 5:
+            rho = rho * 1.5
+        p, c = stepper._eos_all(params, rho, None)
+        p_ref, c_ref = stepper._eos(params, rho, None)
+        assert np.array_equal(p, p_ref) and np.array_equal(c, c_ref)
+        p[:] = 0.0  # a caller writing into the result does not change the kept values
+    p, _ = stepper._eos_all(params, rho, None)
+    assert np.array_equal(p, stepper._eos(params, rho, None)[0])

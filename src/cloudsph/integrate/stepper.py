@@ -255,6 +255,32 @@ def _eos(params: HydroParams, rho, u):
     return np.ascontiguousarray(p), np.ascontiguousarray(c)
 
 
+#: the last barotropic evaluation of :func:`_eos_all`: {"eos", "rho", "p", "c"}
+_EOS_LAST: dict = {}
+
+
+def _eos_all(params: HydroParams, rho, u):
+    """:func:`_eos` of all particles. For a barotropic EOS (P and c functions of rho alone,
+    evaluated element by element) only the rows whose density differs from the previous call's
+    (same EOS parameters, same length) are evaluated anew and the others reused: the same values
+    as evaluating all (a step with few active particles changes few densities)."""
+    if not eos_mod.is_barotropic(params.eos):
+        return _eos(params, rho, u)
+    last = _EOS_LAST
+    old = last.get("rho")
+    if old is None or last["eos"] is not params.eos or old.shape != rho.shape:
+        p, c = _eos(params, rho, u)
+        last.update(eos=params.eos, rho=np.array(rho, dtype=np.float64), p=p.copy(), c=c.copy())
+        return p, c
+    changed = np.flatnonzero(rho != old)
+    if changed.size:
+        pc, cc = _eos(params, rho[changed], None)
+        last["p"][changed] = pc
+        last["c"][changed] = cc
+        old[changed] = rho[changed]
+    return last["p"].copy(), last["c"].copy()
+
+
 @dataclass
 class Derivatives:
     """Right-hand sides of one evaluation (:func:`derivatives`); only the rows of the active
@@ -308,7 +334,7 @@ def derivatives(gas: GasParticles, st: IntegratorState, params: HydroParams, act
                               config_keys=("sph.smoothing", "sph.grad_h_eta"),
                               advice="the hybrid scheme fixes N_neib exactly and always converges")
     check_support(gas.smoothing_length, params.box)
-    p, c = _eos(params, gas.density, upred)
+    p, c = _eos_all(params, gas.density, upred)
     hmax = node_max(tree, gas.smoothing_length)
     fp = params.forces
     bal = (balsara_factors(st.div_v, st.curl_v, c, gas.smoothing_length)
