@@ -53,7 +53,10 @@ Creation and accretion (after the closing kicks, at t')
 4. merging (off by default): bound sink pairs closer than the merge radius become one sink
    (:func:`cloudsph.sinks.merging.merge_sinks`); the swallowed sinks leave the sink arrays and
    the :class:`SinkIntegratorState` arrays. Then the sinks' accelerations are recomputed for the
-   new configuration and every sink gets its next level.
+   new configuration and every sink gets its next level. With sub-cycling and
+   ``SinkParams.gas_field_update`` (default) an accretion does not sum the gas field anew for
+   every sink: the sinks that did not move lose the swallowed particles' terms, the moved ones
+   are summed over the remaining gas (:func:`_update_gas_field`; exact up to round-off).
 
 Sub-cycling (``SinkParams.subcycle``, config ``sinks.subcycle``)
 -----------------------------------------------------------------
