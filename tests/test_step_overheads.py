@@ -144,28 +144,3 @@ def test_eos_of_all_particles_reuses_the_unchanged_rows_bit_for_bit(kind):
         p[:] = 0.0  # a caller writing into the result does not change the kept values
     p, _ = stepper._eos_all(params, rho, None)
     assert np.array_equal(p, stepper._eos(params, rho, None)[0])
-
-
-def test_last_good_copy_reuses_buffers_after_gas_was_removed():
-    """RunState.copy(reuse): after particles were removed the copy goes into the leading rows of
-    the old buffers (no new allocation) and still equals a deep copy, independent of the source."""
-    import copy as copymod
-
-    from cloudsph.run_state import RunState
-
-    rng = np.random.default_rng(8)
-    gas = _gas(rng, 500)
-    state = RunState(gas=gas, sinks=_sinks(rng, 2), time=1.0, box_size=np.zeros(3))
-    first = state.copy()
-    keep = rng.uniform(size=gas.n) > 0.1
-    state.gas = gas.subset(keep)
-    state.gas.position += 0.5
-    second = state.copy(first)
-    ref = copymod.deepcopy(state)
-    for name in ("position", "velocity", "mass", "ids", "smoothing_length"):
-        got, want = getattr(second.gas, name), getattr(ref.gas, name)
-        assert got.shape == want.shape and np.array_equal(got, want)
-        assert not np.may_share_memory(got, getattr(state.gas, name))
-    assert np.shares_memory(second.gas.position, first.gas.position)  # the old buffer, reused
-    state.gas.position[:] = 0.0
-    assert np.array_equal(second.gas.position, ref.gas.position)

@@ -99,9 +99,8 @@ class RunState:
 
         ``reuse``: an earlier copy that is no longer needed; its arrays are overwritten in place
         where shape and dtype still match (no allocation, no page faults: the step loop keeps the
-        last good state this way at the cost of one memory copy of the arrays), into their
-        leading rows where the source has fewer rows (after accretion removed gas), and replaced
-        by copies where neither fits. The result equals
+        last good state this way at the cost of one memory copy of the arrays), and replaced by
+        copies where they do not (after accretion removed gas). The result equals
         ``copy.deepcopy(self)`` field by field."""
         if reuse is None or reuse is self:
             return copy.deepcopy(self)
@@ -111,19 +110,10 @@ class RunState:
 def _copy_into(dst, src):
     """``src`` copied, reusing the arrays of ``dst`` (same structure) where they fit."""
     if isinstance(src, np.ndarray):
-        if (isinstance(dst, np.ndarray) and dst.dtype == src.dtype and dst.flags.writeable
-                and dst is not src):
-            if dst.shape == src.shape:
-                np.copyto(dst, src)
-                return dst
-            # fewer rows (accretion removed gas since the last copy): the leading rows of the
-            # old buffer, not a new allocation (a sink run accretes on most steps)
-            if (dst.ndim == src.ndim >= 1 and dst.shape[1:] == src.shape[1:]
-                    and src.shape[0] < dst.shape[0] and dst.flags.c_contiguous
-                    and not np.may_share_memory(dst, src)):
-                out = dst[:src.shape[0]]
-                np.copyto(out, src)
-                return out
+        if (isinstance(dst, np.ndarray) and dst.shape == src.shape and dst.dtype == src.dtype
+                and dst.flags.writeable and dst is not src):
+            np.copyto(dst, src)
+            return dst
         return src.copy()
     if dataclasses.is_dataclass(src) and not isinstance(src, type):
         if type(dst) is not type(src) or src.__dataclass_params__.frozen:
