@@ -134,8 +134,11 @@ def test_eos_of_all_particles_reuses_the_unchanged_rows_bit_for_bit(kind):
         if step in (1, 3):
             rows = rng.choice(rho.size, 25, replace=False)
             rho[rows] *= rng.uniform(0.5, 2.0, size=25)
-        elif step == 4:
-            rho = rho[rng.uniform(size=rho.size) > 0.01]  # fewer particles
+        elif step == 4:  # accretion: fewer particles, the kept values follow the compaction
+            keep = rng.uniform(size=rho.size) > 0.01
+            rho = rho[keep]
+            stepper.eos_rows_removed(keep)
+            assert stepper._EOS_LAST["rho"].shape == rho.shape
         elif step == 5:
             rho = rho * 1.5
         p, c = stepper._eos_all(params, rho, None)

@@ -383,6 +383,7 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray,
         removed.append((gas.position[gone].copy(), gas.mass[gone].copy(),
                         gas.smoothing_length[gone].copy()))
     step_tree.remove_particles(st, keep)  # the kept trees are pruned, not rebuilt
+    stepper.eos_rows_removed(keep)  # the EOS values kept for unchanged densities, likewise
     names = [(gas, f.name) for f in fields(GasParticles)]
     for f in fields(IntegratorState):
         if f.name in step_tree.STATE_FIELDS:

@@ -281,6 +281,15 @@ def _eos_all(params: HydroParams, rho, u):
     return last["p"].copy(), last["c"].copy()
 
 
+def eos_rows_removed(keep) -> None:
+    """Particles with ``keep == False`` left the gas (sink accretion): the kept EOS values of
+    :func:`_eos_all` lose the same rows, so the next call still reuses the others."""
+    old = _EOS_LAST.get("rho")
+    if old is not None and old.shape == keep.shape:
+        for k in ("rho", "p", "c"):
+            _EOS_LAST[k] = _EOS_LAST[k][keep]
+
+
 @dataclass
 class Derivatives:
     """Right-hand sides of one evaluation (:func:`derivatives`); only the rows of the active
