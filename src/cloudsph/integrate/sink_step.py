@@ -53,7 +53,10 @@ Creation and accretion (after the closing kicks, at t')
 4. merging (off by default): bound sink pairs closer than the merge radius become one sink
    (:func:`cloudsph.sinks.merging.merge_sinks`); the swallowed sinks leave the sink arrays and
    the :class:`SinkIntegratorState` arrays. Then the sinks' accelerations are recomputed for the
-   new configuration and every sink gets its next level.
+   new configuration and every sink gets its next level. With sub-cycling and
+   ``SinkParams.gas_field_update`` (default) an accretion does not sum the gas field anew for
+   every sink: the sinks that did not move lose the swallowed particles' terms, the moved ones
+   are summed over the remaining gas (:func:`_update_gas_field`; exact up to round-off).
 
 Sub-cycling (``SinkParams.subcycle``, config ``sinks.subcycle``)
 -----------------------------------------------------------------
@@ -99,7 +102,12 @@ from cloudsph.integrate.stepper import GravityCallback, HydroParams, IntegratorS
 from cloudsph.integrate.timestep import levels_for
 from cloudsph.sinks.accretion import accrete, relative
 from cloudsph.sinks.creation import form_sinks
-from cloudsph.sinks.gravity import gas_on_sinks, sink_accelerations, sink_sink_gravity
+from cloudsph.sinks.gravity import (
+    _field_serial,
+    gas_on_sinks,
+    sink_accelerations,
+    sink_sink_gravity,
+)
 from cloudsph.sinks.merging import merge_sinks
 from cloudsph.sinks.near import near_sinks
 from cloudsph.sinks.params import SinkParams
@@ -107,6 +115,7 @@ from cloudsph.sinks.timestep import (
     ETA_ORBIT,
     FORCE_FACTOR,
     acceleration_timesteps,
+    min_inner_timestep,
     orbit_timesteps,
     sink_timesteps,
 )
@@ -221,28 +230,63 @@ def inner_timestep(positions, masses, softening, acc_ss, eta=ETA_ORBIT,
     return float(dt.min()) if dt.size else math.inf
 
 
+@njit(cache=True, fastmath=False)
+def _subcycle_kernel(position, velocity, masses, soft, span, eta, force_factor):
+    """The loop of :func:`subcycle_sinks`, compiled: the same float operations in the same order
+    as the former Python loop (:func:`inner_timestep`'s criteria through
+    :func:`cloudsph.sinks.timestep.min_inner_timestep`, the sink-sink field through
+    :func:`cloudsph.sinks.gravity._field_serial`, the gather loop of ``sink_sink_gravity``), so
+    the same bits (tested)."""
+    acc, pot = _field_serial(position, soft, position, masses, soft, True, 0)
+    rem = span
+    n_steps = 0
+    while rem > 0.0:
+        dt_in = min_inner_timestep(position, masses, soft, acc, eta, force_factor)
+        if not np.isfinite(dt_in):
+            n = 1
+        else:
+            n = max(1, math.ceil(rem / dt_in))
+        delta = rem / n
+        half = 0.5 * delta
+        for i in range(position.shape[0]):
+            for k in range(3):
+                velocity[i, k] += acc[i, k] * half
+        for i in range(position.shape[0]):
+            for k in range(3):
+                position[i, k] += velocity[i, k] * delta
+        acc, pot = _field_serial(position, soft, position, masses, soft, True, 0)
+        for i in range(position.shape[0]):
+            for k in range(3):
+                velocity[i, k] += acc[i, k] * half
+        rem = rem - delta if n > 1 else 0.0
+        n_steps += 1
+    return acc, pot, n_steps
+
+
 def subcycle_sinks(position, velocity, masses, softening, span, eta=ETA_ORBIT,
                    force_factor=FORCE_FACTOR):
     """The inner loop of the sub-cycled sink integrator (module docstring): KDK steps of the
     sinks' mutual gravity alone over ``span`` (code time), in place on ``position`` and
     ``velocity``; each step delta = remaining / ceil(remaining / dt_in) with dt_in of the
-    configuration at its start (:func:`inner_timestep`). Returns (acc_ss, pot_ss, steps) at the
+    configuration at its start (:func:`inner_timestep`). One compiled kernel
+    (:func:`_subcycle_kernel`, no Python per sub-step). Returns (acc_ss, pot_ss, steps) at the
     end."""
-    soft = np.broadcast_to(np.asarray(softening, dtype=np.float64), (position.shape[0],))
-    acc, pot = sink_sink_gravity(position, masses, soft)
-    rem = float(span)
-    n_steps = 0
-    while rem > 0.0:
-        dt_in = inner_timestep(position, masses, soft, acc, eta, force_factor)
-        n = 1 if not math.isfinite(dt_in) else max(1, math.ceil(rem / dt_in))
-        delta = rem / n
-        velocity += acc * (0.5 * delta)
-        position += velocity * delta
-        acc, pot = sink_sink_gravity(position, masses, soft)
-        velocity += acc * (0.5 * delta)
-        rem = rem - delta if n > 1 else 0.0
-        n_steps += 1
-    return acc, pot, n_steps
+    s = position.shape[0]
+    if not (float(eta) > 0):
+        raise InputError(f"eta_orbit: got {eta}; allowed: > 0")
+    soft = np.ascontiguousarray(np.broadcast_to(np.asarray(softening, dtype=np.float64), (s,)))
+    m = np.ascontiguousarray(masses, dtype=np.float64)
+    pos_c = position.flags.c_contiguous and position.dtype == np.float64
+    vel_c = velocity.flags.c_contiguous and velocity.dtype == np.float64
+    pos = position if pos_c else np.ascontiguousarray(position, dtype=np.float64)
+    vel = velocity if vel_c else np.ascontiguousarray(velocity, dtype=np.float64)
+    acc, pot, n_steps = _subcycle_kernel(pos, vel, m, soft, float(span), float(eta),
+                                         float(force_factor))
+    if not pos_c:
+        position[...] = pos
+    if not vel_c:
+        velocity[...] = vel
+    return acc, pot, int(n_steps)
 
 
 def _sink_levels(st: IntegratorState, sst: SinkIntegratorState, sinks: SinkParticles,
@@ -322,7 +366,8 @@ def _compacted(arrays: list, keep: np.ndarray) -> list:
     return out
 
 
-def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
+def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray,
+            removed: list | None = None) -> None:
     """Remove the gas particles with ``keep == False`` from ``gas`` and from every per-particle
     array of ``st``, in order (one mask for all arrays; the arrays are compacted in place and
     become views of their leading rows, :func:`_compacted`); the kept trees lose them too
@@ -333,7 +378,12 @@ def compact(gas: GasParticles, st: IntegratorState, keep: np.ndarray) -> None:
         raise InputError(f"keep: got shape {keep.shape}; allowed: {(n,)}")
     if keep.all():
         return
+    if removed is not None:  # the swallowed gravitating gas, for the field update
+        gone = ~keep & (gas.kind == KIND_CLOUD)
+        removed.append((gas.position[gone].copy(), gas.mass[gone].copy(),
+                        gas.smoothing_length[gone].copy()))
     step_tree.remove_particles(st, keep)  # the kept trees are pruned, not rebuilt
+    stepper.eos_rows_removed(keep)  # the EOS values kept for unchanged densities, likewise
     names = [(gas, f.name) for f in fields(GasParticles)]
     for f in fields(IntegratorState):
         if f.name in step_tree.STATE_FIELDS:
@@ -386,10 +436,11 @@ def _too_close(gas_pos, gas_h, sinks: SinkParticles, sink_params: SinkParams, pe
 
 def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorState,
                      sst: SinkIntegratorState, params: HydroParams, sink_params: SinkParams,
-                     active: np.ndarray) -> bool:
+                     active: np.ndarray, removed: list | None = None) -> bool:
     """Creation from the active gas, then accretion, then merging of bound sink pairs closer than
     the merge radius, at the current time (module docstring).
-    Updates gas, st, sinks and sst in place; returns True when anything changed."""
+    Updates gas, st, sinks and sst in place; returns True when anything changed. ``removed``:
+    a list that gets ``(positions, masses, h)`` of the swallowed cloud gas of each compaction."""
     if gas.n == 0:
         return False
     box = params.box
@@ -419,7 +470,7 @@ def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorStat
             sst.potential = np.concatenate([sst.potential, np.zeros(n_new)])
             sst.n_formed += n_new
             sst.n_accreted += int(np.count_nonzero(~res.keep))
-            compact(gas, st, res.keep)
+            compact(gas, st, res.keep, removed)
             cloud = gas.kind == KIND_CLOUD
             changed = True
     # 2. accretion
@@ -433,7 +484,7 @@ def form_and_accrete(gas: GasParticles, sinks: SinkParticles, st: IntegratorStat
             if not res.keep.all():
                 _assign_sinks(sinks, res.sinks)
                 sst.n_accreted += int(np.count_nonzero(~res.keep))
-                compact(gas, st, res.keep)
+                compact(gas, st, res.keep, removed)
                 changed = True
     # 3. merging of bound sink pairs closer than the merge radius
     if sinks.n >= 2 and sink_params.merge_radius_length > 0.0:
@@ -488,6 +539,47 @@ def _check(params: HydroParams, gravity):
                          "callback (gravity.enabled = true)")
 
 
+def _update_gas_field(gas, sinks, sst, sink_params, pos_before, p_gas, removed) -> None:
+    """The gas field on the sinks after an accretion, from the field before it (sub-cycling).
+
+    What changed: the swallowed particles left the gas, and the sinks that swallowed them moved
+    to the centre of mass of sink + gas (:func:`cloudsph.sinks.accretion.merge_into_sink`); the
+    masses of the sinks do not enter the field *on* them. So a sink whose position is unchanged
+    (bit for bit) gets the field before minus the terms of the swallowed particles (the same
+    pair terms, :func:`cloudsph.sinks.gravity.gas_on_sinks`), and only a moved sink is summed
+    anew over all the remaining gas: O(N S_moved + K S) instead of O(N S). Exact in exact
+    arithmetic; the subtraction rounds differently from a fresh sum (relative differences of
+    order 1e-16 |sum of the removed terms| / |a|, tested). The sink-sink part is recomputed (the
+    masses and the moved positions changed)."""
+    x_gone, m_gone, h_gone = removed
+    soft = _softening(sinks, sink_params)
+    moved = np.any(sinks.position != pos_before, axis=1)
+    a_g = sst.acc_gas.copy()
+    p_g = np.asarray(p_gas, dtype=np.float64).copy()
+    still = np.flatnonzero(~moved)
+    if still.size and x_gone.shape[0]:
+        a_r, p_r = gas_on_sinks(sinks.position[still], sinks.mass[still], soft[still],
+                                x_gone, m_gone, h_gone)
+        a_g[still] -= a_r
+        p_g[still] -= p_r
+    go = np.flatnonzero(moved)
+    if go.size:
+        a_m, p_m = gas_forces(gas, _subset_sinks(sinks, go), sink_params)
+        a_g[go] = a_m
+        p_g[go] = p_m
+    a_s, p_s = sink_sink_gravity(sinks.position, sinks.mass, soft)
+    sst.acc_gas = a_g
+    sst.acceleration, sst.potential = a_s + a_g, p_s + p_g
+
+
+def _subset_sinks(sinks: SinkParticles, idx) -> SinkParticles:
+    """The sinks ``idx`` (position and mass are what the field on them reads)."""
+    out = SinkParticles.empty(len(idx))
+    out.position[:] = sinks.position[idx]
+    out.mass[:] = sinks.mass[idx]
+    return out
+
+
 class SinkExtension(stepper.StepExtension):
     """The sinks as an extension of :func:`cloudsph.integrate.stepper.step` (module docstring):
     next time = the earliest sink step end; drift ``X += (V + A dt/2) dt``; the sinks as extra
@@ -523,17 +615,28 @@ class SinkExtension(stepper.StepExtension):
 
     def after_kick(self, gas, st, params, active, dt, t_stop):
         sinks, sst, sp = self.sinks, self.sst, self.sink_params
+        p_gas = None
         if sinks.n and sp.subcycle:
             # outer closing kick with the gas field of t' (the inner loop closed its own kicks)
-            _set_forces(gas, sinks, sst, sp)
+            a_g, p_gas = gas_forces(gas, sinks, sp)
+            a_s, p_s = sink_sink_gravity(sinks.position, sinks.mass, _softening(sinks, sp))
+            sst.acc_gas = a_g
+            sst.acceleration, sst.potential = a_s + a_g, p_s + p_gas
             sinks.velocity += sst.acc_gas * (0.5 * dt)
         elif sinks.n:
             a_new, p_new = sink_forces(gas, sinks, sp)
             sinks.velocity += (sst.acceleration + a_new) * (0.5 * dt)
             sst.acceleration, sst.potential = a_new, p_new
             sst.acc_gas = np.zeros((0, 3))
-        if form_and_accrete(gas, sinks, st, sst, params, sp, active) and sinks.n:
-            _set_forces(gas, sinks, sst, sp)
+        n_before = sinks.n
+        pos_before = sinks.position.copy()
+        removed = [] if p_gas is not None else None
+        if form_and_accrete(gas, sinks, st, sst, params, sp, active, removed) and sinks.n:
+            if (p_gas is not None and sinks.n == n_before and len(removed) == 1
+                    and sp.gas_field_update):
+                _update_gas_field(gas, sinks, sst, sp, pos_before, p_gas, removed[0])
+            else:
+                _set_forces(gas, sinks, sst, sp)
         _sink_levels(st, sst, sinks, sp, t_stop, self.eta, self.force_factor)
 
     def cut(self, st, t_stop):
