@@ -109,16 +109,89 @@ def guess_h(tree, x, y, z, n_neib):
     return 0.5 * size * (3.0 * n_neib / (4.0 * math.pi * cnt)) ** (1.0 / 3.0)
 
 
+#: rows of the scratch array of :func:`_hybrid_terms`
+N_TERMS = 9
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _w_select(s):
+    """:func:`~cloudsph.sph.kernel.w_shape` with both branches' expressions evaluated and the
+    value selected (the same expressions, so the same bits; a loop of selects vectorises)."""
+    t = 2.0 - s
+    inner = 1.0 - 1.5 * s * s + 0.75 * s * s * s
+    outer = 0.25 * t * t * t
+    return inner if s < 1.0 else (outer if s < 2.0 else 0.0)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _dw_select(s):
+    """:func:`~cloudsph.sph.kernel.dw_shape` in select form (as :func:`_w_select`)."""
+    t = 2.0 - s
+    inner = -3.0 * s + 2.25 * s * s
+    outer = -0.75 * t * t
+    return inner if s < 1.0 else (outer if s < 2.0 else 0.0)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _hybrid_terms(ki, svel, smass, idx, bx, by, bz, d2, n, r2max, hinv, vix, viy, viz, perm,
+                  use_perm, derivs, pt):
+    """Terms of the hybrid scheme's sums (eqs. 3.28, 3.41) for the ``n`` candidates of the
+    particle in slot ``ki``: ``pt`` row 0 m_j w(r/h) (0 outside 2h), rows 1-4 (with
+    ``derivs``) m_j v_ij . w'(s) r_ij / r and the three components of m_j v_ij x w'(s) r_ij / r
+    (0 outside 2h and for the particle itself); rows 5-8 hold the gathered m_j, v_j. The
+    expressions are those of the general loop of :func:`_one_particle`; the second loop reads
+    contiguous rows only and has no branch, so it vectorises."""
+    for k in range(n):
+        j = idx[k]
+        pj = perm[j] if use_perm else j
+        pt[5, k] = smass[pj]
+        pt[6, k] = svel[pj, 0]
+        pt[7, k] = svel[pj, 1]
+        pt[8, k] = svel[pj, 2]
+    if not derivs:
+        for k in range(n):
+            q = d2[k]
+            w = pt[5, k] * _w_select(math.sqrt(q) * hinv)
+            pt[0, k] = w if q < r2max else 0.0
+        return
+    for k in range(n):
+        q = d2[k]
+        inside = q < r2max
+        r = math.sqrt(q)
+        sq = r * hinv
+        mj = pt[5, k]
+        w = mj * _w_select(sq)
+        pt[0, k] = w if inside else 0.0
+        f = _dw_select(sq) / r
+        gx = f * bx[k]
+        gy = f * by[k]
+        gz = f * bz[k]
+        vx = vix - pt[6, k]
+        vy = viy - pt[7, k]
+        vz = viz - pt[8, k]
+        use = inside & (idx[k] != ki)
+        t1 = mj * (vx * gx + vy * gy + vz * gz)
+        t2 = mj * (vy * gz - vz * gy)
+        t3 = mj * (vz * gx - vx * gz)
+        t4 = mj * (vx * gy - vy * gx)
+        pt[1, k] = t1 if use else 0.0
+        pt[2, k] = t2 if use else 0.0
+        pt[3, k] = t3 if use else 0.0
+        pt[4, k] = t4 if use else 0.0
+
+
 @njit(cache=True, fastmath=False)
 def _one_particle(ki, spos, svel, smass, sh, tree, lo, period, scheme, n_neib, eta, tol,
-                  derivs, idx, bx, by, bz, d2, hi, n_pre, perm, use_perm, sbuf):
+                  derivs, idx, bx, by, bz, d2, hi, n_pre, perm, use_perm, sbuf, pt):
     """h, rho, Omega, div v, |curl v|, count, status of the particle in tree slot ``ki``.
 
     ``hi`` is the initial h; when ``n_pre >= 0`` the buffers already hold the ``n_pre``
     candidates within 2.2 hi (from a group walk), otherwise they are gathered here.
     ``spos`` is in tree order; ``svel``/``smass`` too, or (``use_perm``, hybrid scheme only)
     in particle order, read at ``perm[slot]``. ``sbuf``: scratch of the selection (as long as
-    ``idx``; all the buffers are reallocated together when a re-gather outgrows them).
+    ``idx``; all the buffers are reallocated together when a re-gather outgrows them). ``pt``:
+    scratch rows of the hybrid scheme's terms (:func:`_hybrid_terms`; returned, reallocated
+    when too short).
     """
     x = spos[ki, 0]
     y = spos[ki, 1]
@@ -173,40 +246,26 @@ def _one_particle(ki, spos, svel, smass, sh, tree, lo, period, scheme, n_neib, e
     hinv = 1.0 / hn
     wnorm = hinv * hinv * hinv / math.pi
     fnorm = wnorm * hinv
-    if scheme == 0 and not derivs:
-        # the hybrid scheme's density alone (the general loop below with its branches
-        # resolved: the same sum in the same order)
+    if scheme == 0:
+        # the hybrid scheme's sums (the general loop below with its branches resolved: the
+        # same terms, added in the same order): the terms of all n candidates first, those
+        # outside 2h (and the particle's own derivative terms) as +0.0, which leaves every
+        # sum's bits unchanged (a sum that starts at +0.0 never is -0.0), then the sums
+        if pt.shape[1] < n:
+            pt = np.empty((N_TERMS, n))
+        _hybrid_terms(ki, svel, smass, idx, bx, by, bz, d2, n, r2max, hinv, vix, viy, viz, perm,
+                      use_perm, derivs, pt)
         for k in range(n):
-            q = d2[k]
-            if q < r2max:
-                j = idx[k]
-                cnt += 1
-                pj = perm[j] if use_perm else j
-                rho_sum += smass[pj] * w_shape(math.sqrt(q) * hinv)
-    elif scheme == 0:
-        # the hybrid scheme with the velocity derivatives (likewise the general loop's terms)
+            rho_sum += pt[0, k]
+        cnt = 0
         for k in range(n):
-            q = d2[k]
-            if q < r2max:
-                j = idx[k]
-                cnt += 1
-                r = math.sqrt(q)
-                sq = r * hinv
-                pj = perm[j] if use_perm else j
-                mj = smass[pj]
-                rho_sum += mj * w_shape(sq)
-                if j != ki:
-                    f = dw_shape(sq) / r
-                    gx = f * bx[k]
-                    gy = f * by[k]
-                    gz = f * bz[k]
-                    vx = vix - svel[pj, 0]
-                    vy = viy - svel[pj, 1]
-                    vz = viz - svel[pj, 2]
-                    dv += mj * (vx * gx + vy * gy + vz * gz)
-                    cx += mj * (vy * gz - vz * gy)
-                    cy += mj * (vz * gx - vx * gz)
-                    cz += mj * (vx * gy - vy * gx)
+            cnt += d2[k] < r2max
+        if derivs:
+            for k in range(n):
+                dv += pt[1, k]
+                cx += pt[2, k]
+                cy += pt[3, k]
+                cz += pt[4, k]
     else:
         for k in range(n):
             q = d2[k]
@@ -250,7 +309,7 @@ def _one_particle(ki, spos, svel, smass, sh, tree, lo, period, scheme, n_neib, e
         omega = 1.0 + hn / (3.0 * rho_sum) * drho_sum
     norm = 1.0 / (omega * rho_sum)
     return (hn, rho_sum, omega, -dv * norm, math.sqrt(cx * cx + cy * cy + cz * cz) * norm,
-            cnt, status, idx, bx, by, bz, d2, sbuf)
+            cnt, status, idx, bx, by, bz, d2, sbuf, pt)
 
 
 #: groups handled one after the other by one prange iteration (their scratch arrays are
@@ -296,6 +355,7 @@ def _density_chunk(ch, spos, svel, smass, sh, tree, lo, period, slots, goff, sch
     d2 = np.empty(cap)
     sbuf = np.empty(cap)
     sel = np.empty(cap, dtype=np.int64)
+    pt = np.empty((N_TERMS, cap))
     gcap = 1024
     cidx = np.empty(gcap, dtype=np.int64)
     ccx = np.empty(gcap)
@@ -370,9 +430,9 @@ def _density_chunk(ch, spos, svel, smass, sh, tree, lo, period, slots, goff, sch
                 by[t] = dy
                 bz[t] = dz
                 d2[t] = dx * dx + dy * dy + dz * dz
-            hn, rho, om, dv, cv, cnt, st, idx, bx, by, bz, d2, sbuf = _one_particle(
+            hn, rho, om, dv, cv, cnt, st, idx, bx, by, bz, d2, sbuf, pt = _one_particle(
                 ki, spos, svel, smass, sh, tree, lo, period, scheme, n_neib, eta, tol,
-                derivs, idx, bx, by, bz, d2, hi, n, perm, use_perm, sbuf)
+                derivs, idx, bx, by, bz, d2, hi, n, perm, use_perm, sbuf, pt)
             h_out[a] = hn
             rho_out[a] = rho
             omega_out[a] = om

@@ -118,16 +118,109 @@ def _dw(s, tc):
     return dw_shape(s)
 
 
+#: rows of the gathered neighbour values and of the pair terms of :func:`_pair_terms`
+N_GATHER = 11
+N_TERMS = 6
+
+
+@njit(cache=True, fastmath=False, error_model="numpy", inline="always")
+def _dw_select(s, tc):
+    """:func:`~cloudsph.sph.kernel.dw_shape` (``tc``: :func:`~cloudsph.sph.kernel.dw_shape_tc`)
+    with every branch's expression evaluated and the value selected (the same expressions, so
+    the same bits; selects let the compiler vectorise a loop over pairs)."""
+    t = 2.0 - s
+    inner = -3.0 * s + 2.25 * s * s
+    outer = -0.75 * t * t
+    d = inner if s < 1.0 else (outer if s < 2.0 else 0.0)
+    if tc:
+        d = -1.0 if s <= 2.0 / 3.0 else d
+    return d
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _pair_terms(svel, smass, sh, srho, sc, sfbal, salpha, sbeta, spr, idx, bx, by, bz, d2, n, tc,
+                eform, eta2, sbeta_sig, want_sig, hi, rhoi, pri, ci, fi_b, ai, bi, vix, viy, viz,
+                pg, po):
+    """Pair terms of the default options' force loop (:func:`_force_one`) for the ``n`` pairs of
+    one particle: eqs. 3.33-3.35 and 3.37 + 3.42 term by term with the general loop's
+    expressions, written to ``po`` rows 0 (m_j (P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij) F_ij), 1 and
+    2 (the pressure and viscous du/dt terms), 3 (-mu_ij of approaching pairs, else 0), 4
+    (|v_ij|^2) and, with ``want_sig``, 5 (v_sig,ij). The neighbours' values are first gathered
+    into the rows of ``pg`` so that the second loop reads contiguous memory only and
+    vectorises (``error_model="numpy"``: no zero-division test per division)."""
+    for k in range(n):
+        j = idx[k]
+        pg[0, k] = svel[j, 0]
+        pg[1, k] = svel[j, 1]
+        pg[2, k] = svel[j, 2]
+        pg[3, k] = sh[j]
+        pg[4, k] = sc[j]
+        pg[5, k] = smass[j]
+        pg[6, k] = spr[j]
+        pg[7, k] = srho[j]
+        pg[8, k] = sfbal[j]
+        pg[9, k] = salpha[j]
+        pg[10, k] = sbeta[j]
+    for k in range(n):
+        dx = bx[k]
+        dy = by[k]
+        dz = bz[k]
+        r2 = d2[k]
+        r = math.sqrt(r2)
+        vx = vix - pg[0, k]
+        vy = viy - pg[1, k]
+        vz = viz - pg[2, k]
+        vdotr = vx * dx + vy * dy + vz * dz
+        v2 = vx * vx + vy * vy + vz * vz
+        approach = vdotr < 0.0
+        csum = ci + pg[4, k]
+        hij = 0.5 * (hi + pg[3, k])
+        mj = pg[5, k]
+        prj = pg[6, k]
+        hinv = 1.0 / hij
+        h2 = hinv * hinv
+        fi = _dw_select(r * hinv, tc) * (h2 * h2 / (math.pi * r))
+        rhobar = 0.5 * (rhoi + pg[7, k])
+        mu = 0.5 * (fi_b + pg[8, k]) * hij * vdotr / (r2 + eta2 * hij * hij)
+        pi_ij = (-(0.5 * (ai + pg[9, k])) * (0.5 * csum) * mu
+                 + 0.5 * (bi + pg[10, k]) * mu * mu) / rhobar
+        visc = pi_ij if approach else 0.0
+        fbar = 0.5 * (fi + fi)
+        po[0, k] = mj * (pri * fi + prj * fi + visc * fbar)
+        du_sym = 0.5 * mj * (pri + prj) * fi * vdotr
+        du_std = pri * mj * fi * vdotr
+        po[1, k] = du_sym if eform == 0 else du_std
+        po[2, k] = 0.5 * mj * visc * fbar * vdotr
+        po[3, k] = -mu if approach else 0.0
+        po[4, k] = v2
+    if want_sig:
+        # signal velocity (Monaghan 1997): c_i + c_j - beta w_ij, w_ij = min(0, v_ij.r_ij / r)
+        for k in range(n):
+            dx = bx[k]
+            dy = by[k]
+            dz = bz[k]
+            vx = vix - pg[0, k]
+            vy = viy - pg[1, k]
+            vz = viz - pg[2, k]
+            vdotr = vx * dx + vy * dy + vz * dz
+            r = math.sqrt(d2[k])
+            csum = ci + pg[4, k]
+            w_sig = sbeta_sig * vdotr / r
+            po[5, k] = csum - w_sig if vdotr < 0.0 else csum
+
+
 @njit(cache=True, fastmath=False)
 def _force_one(ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta, tree,
                hmax, lo, period, scheme, tc, eform, alpha_u, eta2, idx, bx, by, bz, d2, n,
-               perm, use_perm, sbeta_sig, spr, have_pr, want_sig):
+               perm, use_perm, sbeta_sig, spr, have_pr, want_sig, pg, po):
     """Pair sums of the particle in tree slot ``ki`` over its ``n`` pair neighbours (slots in
     ``idx``, separations ``bx, by, bz``, squared distances ``d2``). The per-particle arrays
     (all but ``spos``) are in tree order, or (``use_perm``) in particle order and read at
     ``perm[slot]``. ``have_pr``: ``spr`` holds P/(Omega rho^2) of every particle (the same
     expression, :func:`pressure_terms`), read instead of divided per pair. ``want_sig``: compute
-    max_j v_sig,ij (else 0; only the signal-velocity time-step criterion reads it)."""
+    max_j v_sig,ij (else 0; only the signal-velocity time-step criterion reads it). ``pg``,
+    ``po``: scratch rows (:data:`N_GATHER`, :data:`N_TERMS` by at least ``n``) of the default
+    options' loop (:func:`_pair_terms`)."""
     ki0 = ki
     ki = perm[ki0] if use_perm else ki0
     hi = sh[ki]
@@ -154,52 +247,35 @@ def _force_one(ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salph
     vrel = 0.0
     vsig = 0.0
     npair = 0
-    if scheme == 0 and alpha_u == 0.0 and have_pr and not use_perm and not want_sig:
+    if scheme == 0 and alpha_u == 0.0 and have_pr and not use_perm:
         # the full steps of the hybrid scheme (default options): the general loop below with
-        # its per-pair option tests resolved -- the same terms in the same order
+        # its per-pair option tests resolved -- the same terms in the same order, in three
+        # loops: the neighbours' values gathered into contiguous rows, the pair terms of all
+        # n pairs (no reduction and no branch: the compiler vectorises the square root and the
+        # divisions), then the sums over the pairs in list order (the same additions as one
+        # loop, so the same bits). The list holds no self pair (the caller's filter).
+        _pair_terms(svel, smass, sh, srho, sc, sfbal, salpha, sbeta, spr, idx, bx, by, bz, d2,
+                    n, tc, eform, eta2, sbeta_sig, want_sig, hi, rhoi, pri, ci, fi_b, ai, bi,
+                    vix, viy, viz, pg, po)
         for k in range(n):
-            j = idx[k]
-            if j == ki0:
-                continue
-            npair += 1
-            dx = bx[k]
-            dy = by[k]
-            dz = bz[k]
-            r2 = d2[k]
-            r = math.sqrt(r2)
-            vx = vix - svel[j, 0]
-            vy = viy - svel[j, 1]
-            vz = viz - svel[j, 2]
-            vdotr = vx * dx + vy * dy + vz * dz
-            v2 = vx * vx + vy * vy + vz * vz
-            if v2 > vrel:
-                vrel = v2
-            approach = vdotr < 0.0
-            csum = ci + sc[j]
-            hij = 0.5 * (hi + sh[j])
-            mj = smass[j]
-            prj = spr[j]
-            hinv = 1.0 / hij
-            h2 = hinv * hinv
-            fi = _dw(r * hinv, tc) * (h2 * h2 / (math.pi * r))
-            rhobar = 0.5 * (rhoi + srho[j])
-            mu = 0.5 * (fi_b + sfbal[j]) * hij * vdotr / (r2 + eta2 * hij * hij)
-            pi_ij = (-(0.5 * (ai + salpha[j])) * (0.5 * csum) * mu
-                     + 0.5 * (bi + sbeta[j]) * mu * mu) / rhobar
-            visc = pi_ij if approach else 0.0
-            mneg = -mu if approach else 0.0
+            s = po[0, k]
+            ax -= s * bx[k]
+            ay -= s * by[k]
+            az -= s * bz[k]
+            du_p += po[1, k]
+            du_v += po[2, k]
+            mneg = po[3, k]
             if mneg > mumax:
                 mumax = mneg
-            fbar = 0.5 * (fi + fi)
-            s = mj * (pri * fi + prj * fi + visc * fbar)
-            ax -= s * dx
-            ay -= s * dy
-            az -= s * dz
-            if eform == 0:
-                du_p += 0.5 * mj * (pri + prj) * fi * vdotr
-            else:
-                du_p += pri * mj * fi * vdotr
-            du_v += 0.5 * mj * visc * fbar * vdotr
+            v2 = po[4, k]
+            if v2 > vrel:
+                vrel = v2
+        if want_sig:
+            for k in range(n):
+                vs = po[5, k]
+                if vs > vsig:
+                    vsig = vs
+        npair = n
     else:
         for k in range(n):
             j = idx[k]
@@ -326,6 +402,8 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
     by = np.empty(gcap)
     bz = np.empty(gcap)
     d2 = np.empty(gcap)
+    pg = np.empty((N_GATHER, gcap))
+    po = np.empty((N_TERMS, gcap))
     for g in range(ch * GROUP_CHUNK, min(ng, (ch + 1) * GROUP_CHUNK)):
         a0 = goff[g]
         a1 = goff[g + 1]
@@ -356,6 +434,8 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             by = np.empty(gcap)
             bz = np.empty(gcap)
             d2 = np.empty(gcap)
+            pg = np.empty((N_GATHER, gcap))
+            po = np.empty((N_TERMS, gcap))
             nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg,
                                        lo, period, mode, cidx, ccx, ccy, ccz)
         for k in range(nc):
@@ -375,7 +455,7 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
                     q = dx * dx + dy * dy + dz * dz
                     rr = hi + cch[k]
                     sel[n] = k
-                    n += q < rr * rr
+                    n += (q < rr * rr) & (cidx[k] != ki)
             else:
                 for k in range(nc):
                     dx = x - ccx[k]
@@ -385,8 +465,9 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
                     hj = cch[k]
                     rr = 2.0 * (hi if hi > hj else hj)
                     sel[n] = k
-                    n += q < rr * rr
-            # the pair list (slots, separations, squared distances) of the n selected
+                    n += (q < rr * rr) & (cidx[k] != ki)
+            # the pair list (slots, separations, squared distances) of the n selected (the
+            # particle itself is not in it)
             for t in range(n):
                 k = sel[t]
                 dx = x - ccx[k]
@@ -400,7 +481,7 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             ax, ay, az, du, mm, vr, npr, vs = _force_one(
                 ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta,
                 tree, hmax, lo, period, scheme, tc, eform, alpha_u, eta2, idx, bx, by, bz,
-                d2, n, perm, use_perm, beta_sig, spr, have_pr, want_sig)
+                d2, n, perm, use_perm, beta_sig, spr, have_pr, want_sig, pg, po)
             acc[a, 0] = ax
             acc[a, 1] = ay
             acc[a, 2] = az
