@@ -79,11 +79,13 @@ def test_pressure_gradient_acceleration():
 
 
 @pytest.mark.parametrize("form", ["symmetric", "standard"])
-def test_default_pair_loop_is_the_general_loop_bitwise(form):
-    """The full-step pair loop of the default options (hybrid, no conductivity, no signal
-    velocity: forces._force_one's first loop) gives the general loop's results to the bit, and
-    signal_velocity=False leaves only max_vsig (0) different; with the Balsara factors and
-    per-particle alpha, on a random subset and on all particles."""
+def test_default_pair_loop_is_the_general_loop_bitwise(form, monkeypatch):
+    """The full-step pair loop of the default options (hybrid, no conductivity:
+    forces._force_one's first loop, vectorised pair terms) gives the general loop's results to
+    the bit, max_vsig included; signal_velocity=False leaves only max_vsig (0) different; with
+    the Balsara factors and per-particle alpha, on a random subset and on all particles. The
+    general loop is the one of the passes that read through ``tree.order`` (forced here)."""
+    from cloudsph.sph import forces as fmod
     from cloudsph.sph.forces import balsara_factors
 
     pos, vel, m, u, per, tree, d, p, c = _setup("hybrid")
@@ -94,12 +96,18 @@ def test_default_pair_loop_is_the_general_loop_bitwise(form):
     fp = ForceParams(energy_form=form)
     for active in (None, np.arange(0, n, 3)):
         for kw in ({}, {"balsara": bal, "alpha": alpha}):
-            ref = compute_forces(pos, vel, m, d.h, d.density, d.omega, p, c, u, tree, hmax, per,
-                                 "hybrid", fp, active=active, **kw)
             fast = compute_forces(pos, vel, m, d.h, d.density, d.omega, p, c, u, tree, hmax, per,
-                                  "hybrid", fp, active=active, signal_velocity=False, **kw)
-            for name in ("acceleration", "dudt", "max_mu", "max_vrel", "n_pairs"):
+                                  "hybrid", fp, active=active, **kw)
+            nosig = compute_forces(pos, vel, m, d.h, d.density, d.omega, p, c, u, tree, hmax,
+                                   per, "hybrid", fp, active=active, signal_velocity=False, **kw)
+            with monkeypatch.context() as mp:
+                mp.setattr(fmod, "tree_order_reads", lambda na, nn: True)
+                ref = compute_forces(pos, vel, m, d.h, d.density, d.omega, p, c, u, tree, hmax,
+                                     per, "hybrid", fp, active=active, **kw)
+            for name in ("acceleration", "dudt", "max_mu", "max_vrel", "n_pairs", "max_vsig"):
                 assert np.array_equal(getattr(ref, name), getattr(fast, name)), name
-            assert np.all(fast.max_vsig == 0.0)
+            for name in ("acceleration", "dudt", "max_mu", "max_vrel", "n_pairs"):
+                assert np.array_equal(getattr(ref, name), getattr(nosig, name)), name
+            assert np.all(nosig.max_vsig == 0.0)
             sel = slice(None) if active is None else active
             assert np.all(ref.max_vsig[sel] >= 2 * c.min())  # c_i + c_j at least

@@ -60,3 +60,36 @@ def test_thomas_couchman_printed_form():
     assert np.all(mag[s > 2 / 3] <= 1.0 + 1e-15)
     h = 1.3
     assert np.allclose(kernel_derivative(0.5 * h, h, thomas_couchman=True), -1 / (math.pi * h**4))
+
+
+def test_select_forms_of_the_kernel_are_the_branch_forms_bitwise():
+    """The vectorisable select forms of w(s), w'(s) and the Thomas & Couchman w'(s) used in the
+    density and force pair loops equal the branch forms of sph/kernel.py to the bit, on a fine
+    grid of s and at the piece boundaries 2/3, 1 and 2 (and their neighbouring doubles)."""
+    from numba import njit
+
+    from cloudsph.sph import density as dmod
+    from cloudsph.sph import forces as fmod
+    from cloudsph.sph.kernel import dw_shape, dw_shape_tc, w_shape
+
+    @njit
+    def evaluate(s):
+        out = np.empty((6, s.shape[0]))
+        for k in range(s.shape[0]):
+            out[0, k] = w_shape(s[k])
+            out[1, k] = dmod._w_select(s[k])
+            out[2, k] = dw_shape(s[k])
+            out[3, k] = dmod._dw_select(s[k])
+            out[4, k] = dw_shape_tc(s[k])
+            out[5, k] = fmod._dw_select(s[k], True)
+        return out
+
+    edges = np.array([0.0, 2.0 / 3.0, 1.0, 2.0])
+    near = np.concatenate([np.nextafter(edges, -1.0), edges, np.nextafter(edges, 3.0)])
+    s = np.concatenate([np.linspace(0.0, 2.5, 100_001), np.abs(near)])
+    out = evaluate(s)
+    assert np.array_equal(out[0], out[1])
+    assert np.array_equal(out[2], out[3])
+    assert np.array_equal(out[4], out[5])
+    true_form = np.array([fmod._dw_select(x, False) for x in s[::50]])
+    assert np.array_equal(true_form, out[2, ::50])

@@ -317,6 +317,18 @@ def _one_particle(ki, spos, svel, smass, sh, tree, lo, period, scheme, n_neib, e
 GROUP_CHUNK = 16
 
 
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _ball_mask(x, y, z, r2, ccx, ccy, ccz, nc, ok):
+    """``ok[k]``: candidate k of the group lies closer than sqrt(r2) to (x, y, z) (squared
+    distance with the expressions of the per-particle filter)."""
+    for k in range(nc):
+        dx = x - ccx[k]
+        dy = y - ccy[k]
+        dz = z - ccz[k]
+        q = dx * dx + dy * dy + dz * dz
+        ok[k] = q < r2
+
+
 @njit(parallel=True, cache=True, fastmath=False)
 def _density_loop(spos, svel, smass, sh, tree, lo, period, slots, goff, scheme, n_neib, eta,
                   tol, derivs, perm, use_perm, h_out, rho_out, omega_out, divv_out, curl_out,
@@ -361,6 +373,7 @@ def _density_chunk(ch, spos, svel, smass, sh, tree, lo, period, slots, goff, sch
     ccx = np.empty(gcap)
     ccy = np.empty(gcap)
     ccz = np.empty(gcap)
+    ok = np.empty(gcap, dtype=np.bool_)
     glo = np.empty(3)
     ghi = np.empty(3)
     hstart = np.empty(64)
@@ -391,6 +404,7 @@ def _density_chunk(ch, spos, svel, smass, sh, tree, lo, period, slots, goff, sch
             ccx = np.empty(gcap)
             ccy = np.empty(gcap)
             ccz = np.empty(gcap)
+            ok = np.empty(gcap, dtype=np.bool_)
             nc = group_candidates(tree, spos, sh, sh, glo, ghi, hg, lo, period, -1, cidx,
                                   ccx, ccy, ccz)
         if nc > idx.shape[0]:
@@ -411,14 +425,13 @@ def _density_chunk(ch, spos, svel, smass, sh, tree, lo, period, slots, goff, sch
             x = spos[ki, 0]
             y = spos[ki, 1]
             z = spos[ki, 2]
+            # which candidates lie within 2.2 h (a loop that vectorises), then their numbers
+            # compacted
+            _ball_mask(x, y, z, r2, ccx, ccy, ccz, nc, ok)
             n = 0
             for k in range(nc):
-                dx = x - ccx[k]
-                dy = y - ccy[k]
-                dz = z - ccz[k]
-                q = dx * dx + dy * dy + dz * dz
                 sel[n] = k
-                n += q < r2
+                n += ok[k]
             # slots, separations and squared distances of the n selected
             for t in range(n):
                 k = sel[t]

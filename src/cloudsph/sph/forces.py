@@ -118,9 +118,22 @@ def _dw(s, tc):
     return dw_shape(s)
 
 
-#: rows of the gathered neighbour values and of the pair terms of :func:`_pair_terms`
+#: the pair work array of :func:`_pair_terms`: the gathered neighbour values (rows
+#: ``ROW_GATHER ..``) and the pair terms (rows ``ROW_TERMS ..``); the force chunk's candidates
+#: and pair lists are in a second array (:func:`_force_chunk`)
+ROW_GATHER = 0
 N_GATHER = 11
+ROW_TERMS = ROW_GATHER + N_GATHER
 N_TERMS = 6
+N_ROWS = ROW_TERMS + N_TERMS
+
+
+@njit(cache=True)
+def row_stride(cap):
+    """Row length of the work arrays for ``cap`` entries: a multiple of 256 plus 24, so that
+    the rows (read together in the pair loops) do not start at addresses a multiple of 4 KiB
+    apart, which would map them to the same set of the 8-way L1 cache and evict each other."""
+    return ((cap + 255) // 256) * 256 + 24
 
 
 @njit(cache=True, fastmath=False, error_model="numpy", inline="always")
@@ -138,89 +151,81 @@ def _dw_select(s, tc):
 
 
 @njit(cache=True, fastmath=False, error_model="numpy")
-def _pair_terms(svel, smass, sh, srho, sc, sfbal, salpha, sbeta, spr, idx, bx, by, bz, d2, n, tc,
-                eform, eta2, sbeta_sig, want_sig, hi, rhoi, pri, ci, fi_b, ai, bi, vix, viy, viz,
-                pg, po):
+def _pair_terms(pk, idx, bx, by, bz, d2, n, tc, eform, eta2, sbeta_sig, want_sig, hi, rhoi, pri,
+                ci, fi_b, ai, bi, vix, viy, viz, wk):
     """Pair terms of the default options' force loop (:func:`_force_one`) for the ``n`` pairs of
     one particle: eqs. 3.33-3.35 and 3.37 + 3.42 term by term with the general loop's
-    expressions, written to ``po`` rows 0 (m_j (P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij) F_ij), 1 and
+    expressions, written to the rows ``ROW_TERMS + 0`` (m_j (P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij) F_ij), 1 and
     2 (the pressure and viscous du/dt terms), 3 (-mu_ij of approaching pairs, else 0), 4
-    (|v_ij|^2) and, with ``want_sig``, 5 (v_sig,ij). The neighbours' values are first gathered
-    into the rows of ``pg`` so that the second loop reads contiguous memory only and
+    (|v_ij|^2) and, with ``want_sig``, 5 (v_sig,ij). The neighbours' values (the rows of the
+    packed array ``pk``, :func:`pack_particles`) are first gathered
+    into the rows ``ROW_GATHER ..`` of the pair work array ``wk`` so that the second loop reads contiguous memory only and
     vectorises (``error_model="numpy"``: no zero-division test per division)."""
     for k in range(n):
         j = idx[k]
-        pg[0, k] = svel[j, 0]
-        pg[1, k] = svel[j, 1]
-        pg[2, k] = svel[j, 2]
-        pg[3, k] = sh[j]
-        pg[4, k] = sc[j]
-        pg[5, k] = smass[j]
-        pg[6, k] = spr[j]
-        pg[7, k] = srho[j]
-        pg[8, k] = sfbal[j]
-        pg[9, k] = salpha[j]
-        pg[10, k] = sbeta[j]
+        for f in range(N_GATHER):
+            wk[ROW_GATHER + f, k] = pk[j, f]
     for k in range(n):
         dx = bx[k]
         dy = by[k]
         dz = bz[k]
         r2 = d2[k]
         r = math.sqrt(r2)
-        vx = vix - pg[0, k]
-        vy = viy - pg[1, k]
-        vz = viz - pg[2, k]
+        vx = vix - wk[ROW_GATHER, k]
+        vy = viy - wk[ROW_GATHER + 1, k]
+        vz = viz - wk[ROW_GATHER + 2, k]
         vdotr = vx * dx + vy * dy + vz * dz
         v2 = vx * vx + vy * vy + vz * vz
         approach = vdotr < 0.0
-        csum = ci + pg[4, k]
-        hij = 0.5 * (hi + pg[3, k])
-        mj = pg[5, k]
-        prj = pg[6, k]
+        csum = ci + wk[ROW_GATHER + 4, k]
+        hij = 0.5 * (hi + wk[ROW_GATHER + 3, k])
+        mj = wk[ROW_GATHER + 5, k]
+        prj = wk[ROW_GATHER + 6, k]
         hinv = 1.0 / hij
         h2 = hinv * hinv
         fi = _dw_select(r * hinv, tc) * (h2 * h2 / (math.pi * r))
-        rhobar = 0.5 * (rhoi + pg[7, k])
-        mu = 0.5 * (fi_b + pg[8, k]) * hij * vdotr / (r2 + eta2 * hij * hij)
-        pi_ij = (-(0.5 * (ai + pg[9, k])) * (0.5 * csum) * mu
-                 + 0.5 * (bi + pg[10, k]) * mu * mu) / rhobar
+        rhobar = 0.5 * (rhoi + wk[ROW_GATHER + 7, k])
+        mu = 0.5 * (fi_b + wk[ROW_GATHER + 8, k]) * hij * vdotr / (r2 + eta2 * hij * hij)
+        pi_ij = (-(0.5 * (ai + wk[ROW_GATHER + 9, k])) * (0.5 * csum) * mu
+                 + 0.5 * (bi + wk[ROW_GATHER + 10, k]) * mu * mu) / rhobar
         visc = pi_ij if approach else 0.0
         fbar = 0.5 * (fi + fi)
-        po[0, k] = mj * (pri * fi + prj * fi + visc * fbar)
+        wk[ROW_TERMS, k] = mj * (pri * fi + prj * fi + visc * fbar)
         du_sym = 0.5 * mj * (pri + prj) * fi * vdotr
         du_std = pri * mj * fi * vdotr
-        po[1, k] = du_sym if eform == 0 else du_std
-        po[2, k] = 0.5 * mj * visc * fbar * vdotr
-        po[3, k] = -mu if approach else 0.0
-        po[4, k] = v2
+        wk[ROW_TERMS + 1, k] = du_sym if eform == 0 else du_std
+        wk[ROW_TERMS + 2, k] = 0.5 * mj * visc * fbar * vdotr
+        wk[ROW_TERMS + 3, k] = -mu if approach else 0.0
+        wk[ROW_TERMS + 4, k] = v2
     if want_sig:
         # signal velocity (Monaghan 1997): c_i + c_j - beta w_ij, w_ij = min(0, v_ij.r_ij / r)
         for k in range(n):
             dx = bx[k]
             dy = by[k]
             dz = bz[k]
-            vx = vix - pg[0, k]
-            vy = viy - pg[1, k]
-            vz = viz - pg[2, k]
+            vx = vix - wk[ROW_GATHER, k]
+            vy = viy - wk[ROW_GATHER + 1, k]
+            vz = viz - wk[ROW_GATHER + 2, k]
             vdotr = vx * dx + vy * dy + vz * dz
             r = math.sqrt(d2[k])
-            csum = ci + pg[4, k]
+            csum = ci + wk[ROW_GATHER + 4, k]
             w_sig = sbeta_sig * vdotr / r
-            po[5, k] = csum - w_sig if vdotr < 0.0 else csum
+            wk[ROW_TERMS + 5, k] = csum - w_sig if vdotr < 0.0 else csum
 
 
 @njit(cache=True, fastmath=False)
 def _force_one(ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta, tree,
                hmax, lo, period, scheme, tc, eform, alpha_u, eta2, idx, bx, by, bz, d2, n,
-               perm, use_perm, sbeta_sig, spr, have_pr, want_sig, pg, po):
+               perm, use_perm, sbeta_sig, spr, have_pr, want_sig, wk, pk):
     """Pair sums of the particle in tree slot ``ki`` over its ``n`` pair neighbours (slots in
     ``idx``, separations ``bx, by, bz``, squared distances ``d2``). The per-particle arrays
     (all but ``spos``) are in tree order, or (``use_perm``) in particle order and read at
     ``perm[slot]``. ``have_pr``: ``spr`` holds P/(Omega rho^2) of every particle (the same
     expression, :func:`pressure_terms`), read instead of divided per pair. ``want_sig``: compute
-    max_j v_sig,ij (else 0; only the signal-velocity time-step criterion reads it). ``pg``,
-    ``po``: scratch rows (:data:`N_GATHER`, :data:`N_TERMS` by at least ``n``) of the default
-    options' loop (:func:`_pair_terms`)."""
+    max_j v_sig,ij (else 0; only the signal-velocity time-step criterion reads it). ``wk``:
+    the pair work array (:data:`N_ROWS` rows of at least ``n``) of the default options' loop
+    (:func:`_pair_terms`), with ``pk`` the
+    packed per-particle values (:func:`pack_particles`; used when ``have_pr``)."""
     ki0 = ki
     ki = perm[ki0] if use_perm else ki0
     hi = sh[ki]
@@ -254,25 +259,24 @@ def _force_one(ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salph
         # n pairs (no reduction and no branch: the compiler vectorises the square root and the
         # divisions), then the sums over the pairs in list order (the same additions as one
         # loop, so the same bits). The list holds no self pair (the caller's filter).
-        _pair_terms(svel, smass, sh, srho, sc, sfbal, salpha, sbeta, spr, idx, bx, by, bz, d2,
-                    n, tc, eform, eta2, sbeta_sig, want_sig, hi, rhoi, pri, ci, fi_b, ai, bi,
-                    vix, viy, viz, pg, po)
+        _pair_terms(pk, idx, bx, by, bz, d2, n, tc, eform, eta2, sbeta_sig, want_sig, hi, rhoi,
+                    pri, ci, fi_b, ai, bi, vix, viy, viz, wk)
         for k in range(n):
-            s = po[0, k]
+            s = wk[ROW_TERMS, k]
             ax -= s * bx[k]
             ay -= s * by[k]
             az -= s * bz[k]
-            du_p += po[1, k]
-            du_v += po[2, k]
-            mneg = po[3, k]
+            du_p += wk[ROW_TERMS + 1, k]
+            du_v += wk[ROW_TERMS + 2, k]
+            mneg = wk[ROW_TERMS + 3, k]
             if mneg > mumax:
                 mumax = mneg
-            v2 = po[4, k]
+            v2 = wk[ROW_TERMS + 4, k]
             if v2 > vrel:
                 vrel = v2
         if want_sig:
             for k in range(n):
-                vs = po[5, k]
+                vs = wk[ROW_TERMS + 5, k]
                 if vs > vsig:
                     vsig = vs
         npair = n
@@ -356,7 +360,7 @@ GROUP_CHUNK = 16
 @njit(parallel=True, cache=True, fastmath=False)
 def _force_loop(spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta, tree,
                 hmax, lo, period, slots, goff, scheme, tc, eform, alpha_u, eta2, perm, use_perm,
-                acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr, want_sig):
+                acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr, want_sig, pk):
     """Forces of the active slots by chunks of ``GROUP_CHUNK`` groups in ``prange``
     (:func:`_force_chunk`; the chunk's work is a plain compiled function, which numba
     optimises better than a ``prange`` body)."""
@@ -366,13 +370,38 @@ def _force_loop(spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, 
         _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta,
                      tree, hmax, lo, period, slots, goff, scheme, tc, eform, alpha_u, eta2, perm,
                      use_perm, acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr,
-                     want_sig)
+                     want_sig, pk)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _pair_mask(x, y, z, hi, ki, ccx, ccy, ccz, cch, cidx, nc, mode, ok):
+    """``ok[k]``: candidate k of the group is a pair neighbour of the particle in slot ``ki``
+    at (x, y, z) with smoothing length ``hi``: r < h_i + h_j (``mode`` 0) or r < 2 max(h_i, h_j)
+    (1), and not the particle itself (the tests of :func:`~cloudsph.tree.neighbours.gather_pairs`
+    with the same expressions)."""
+    if mode == 0:
+        for k in range(nc):
+            dx = x - ccx[k]
+            dy = y - ccy[k]
+            dz = z - ccz[k]
+            q = dx * dx + dy * dy + dz * dz
+            rr = hi + cch[k]
+            ok[k] = (q < rr * rr) & (cidx[k] != ki)
+    else:
+        for k in range(nc):
+            dx = x - ccx[k]
+            dy = y - ccy[k]
+            dz = z - ccz[k]
+            q = dx * dx + dy * dy + dz * dz
+            hj = cch[k]
+            rr = 2.0 * (hi if hi > hj else hj)
+            ok[k] = (q < rr * rr) & (cidx[k] != ki)
 
 
 @njit(cache=True, fastmath=False)
 def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta, tree,
                  hmax, lo, period, slots, goff, scheme, tc, eform, alpha_u, eta2, perm, use_perm,
-                 acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr, want_sig):
+                 acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr, want_sig, pk):
     """Forces of the groups ``ch * GROUP_CHUNK ..`` of the active slots, grouped by leaf
     (``goff``): one tree walk per group
     (:func:`~cloudsph.tree.neighbours.group_candidates_perm`), then an exact per-particle
@@ -390,20 +419,25 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
     ng = goff.shape[0] - 1
     glo = np.empty(3)
     ghi = np.empty(3)
-    gcap = 2048
-    cidx = np.empty(gcap, dtype=np.int64)
-    ccx = np.empty(gcap)
-    ccy = np.empty(gcap)
-    ccz = np.empty(gcap)
-    cch = np.empty(gcap)
-    sel = np.empty(gcap, dtype=np.int64)
-    idx = np.empty(gcap, dtype=np.int64)
-    bx = np.empty(gcap)
-    by = np.empty(gcap)
-    bz = np.empty(gcap)
-    d2 = np.empty(gcap)
-    pg = np.empty((N_GATHER, gcap))
-    po = np.empty((N_TERMS, gcap))
+    gcap = 768
+    # the scratch rows in arrays with padded rows (row_stride): the candidates and pair lists,
+    # their slots, and the pair loop's work array (as long as the candidates, since a pair list
+    # is a subset of them)
+    wk = np.empty((8, row_stride(gcap)))
+    iw = np.empty((3, row_stride(gcap)), dtype=np.int64)
+    pw = np.empty((N_ROWS, row_stride(gcap)))
+    ok = np.empty(row_stride(gcap), dtype=np.bool_)
+    ccx = wk[0]
+    ccy = wk[1]
+    ccz = wk[2]
+    cch = wk[3]
+    bx = wk[4]
+    by = wk[5]
+    bz = wk[6]
+    d2 = wk[7]
+    cidx = iw[0]
+    sel = iw[1]
+    idx = iw[2]
     for g in range(ch * GROUP_CHUNK, min(ng, (ch + 1) * GROUP_CHUNK)):
         a0 = goff[g]
         a1 = goff[g + 1]
@@ -423,19 +457,21 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
         if nc > gcap:
             # a particle's list is a subset of the group's candidates: size the buffers once
             gcap = nc
-            cidx = np.empty(gcap, dtype=np.int64)
-            ccx = np.empty(gcap)
-            ccy = np.empty(gcap)
-            ccz = np.empty(gcap)
-            cch = np.empty(gcap)
-            sel = np.empty(gcap, dtype=np.int64)
-            idx = np.empty(gcap, dtype=np.int64)
-            bx = np.empty(gcap)
-            by = np.empty(gcap)
-            bz = np.empty(gcap)
-            d2 = np.empty(gcap)
-            pg = np.empty((N_GATHER, gcap))
-            po = np.empty((N_TERMS, gcap))
+            wk = np.empty((8, row_stride(gcap)))
+            iw = np.empty((3, row_stride(gcap)), dtype=np.int64)
+            pw = np.empty((N_ROWS, row_stride(gcap)))
+            ok = np.empty(row_stride(gcap), dtype=np.bool_)
+            ccx = wk[0]
+            ccy = wk[1]
+            ccz = wk[2]
+            cch = wk[3]
+            bx = wk[4]
+            by = wk[5]
+            bz = wk[6]
+            d2 = wk[7]
+            cidx = iw[0]
+            sel = iw[1]
+            idx = iw[2]
             nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg,
                                        lo, period, mode, cidx, ccx, ccy, ccz)
         for k in range(nc):
@@ -446,26 +482,13 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             x = spos[ki, 0]
             y = spos[ki, 1]
             z = spos[ki, 2]
+            # which candidates are pairs (a loop without stores to computed addresses: it
+            # vectorises), then their numbers compacted
+            _pair_mask(x, y, z, hi, ki, ccx, ccy, ccz, cch, cidx, nc, mode, ok)
             n = 0
-            if mode == 0:
-                for k in range(nc):
-                    dx = x - ccx[k]
-                    dy = y - ccy[k]
-                    dz = z - ccz[k]
-                    q = dx * dx + dy * dy + dz * dz
-                    rr = hi + cch[k]
-                    sel[n] = k
-                    n += (q < rr * rr) & (cidx[k] != ki)
-            else:
-                for k in range(nc):
-                    dx = x - ccx[k]
-                    dy = y - ccy[k]
-                    dz = z - ccz[k]
-                    q = dx * dx + dy * dy + dz * dz
-                    hj = cch[k]
-                    rr = 2.0 * (hi if hi > hj else hj)
-                    sel[n] = k
-                    n += (q < rr * rr) & (cidx[k] != ki)
+            for k in range(nc):
+                sel[n] = k
+                n += ok[k]
             # the pair list (slots, separations, squared distances) of the n selected (the
             # particle itself is not in it)
             for t in range(n):
@@ -481,7 +504,7 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             ax, ay, az, du, mm, vr, npr, vs = _force_one(
                 ki, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta,
                 tree, hmax, lo, period, scheme, tc, eform, alpha_u, eta2, idx, bx, by, bz,
-                d2, n, perm, use_perm, beta_sig, spr, have_pr, want_sig, pg, po)
+                d2, n, perm, use_perm, beta_sig, spr, have_pr, want_sig, pw, pk)
             acc[a, 0] = ax
             acc[a, 1] = ay
             acc[a, 2] = az
@@ -490,6 +513,28 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             vrel[a] = vr
             npair[a] = npr
             vsig[a] = vs
+
+
+@njit(cache=True, fastmath=False)
+def pack_particles(svel, sh, sc, smass, spr, srho, sfbal, salpha, sbeta):
+    """The per-particle values the default pair loop reads of a neighbour, one row per particle
+    (tree order): v (3), h, c, m, P/(Omega rho^2), rho, Balsara f, alpha, beta. A neighbour's
+    values then come from one or two cache lines instead of one per array."""
+    n = sh.shape[0]
+    pk = np.empty((n, N_GATHER))
+    for k in range(n):
+        pk[k, 0] = svel[k, 0]
+        pk[k, 1] = svel[k, 1]
+        pk[k, 2] = svel[k, 2]
+        pk[k, 3] = sh[k]
+        pk[k, 4] = sc[k]
+        pk[k, 5] = smass[k]
+        pk[k, 6] = spr[k]
+        pk[k, 7] = srho[k]
+        pk[k, 8] = sfbal[k]
+        pk[k, 9] = salpha[k]
+        pk[k, 10] = sbeta[k]
+    return pk
 
 
 @njit(cache=True, fastmath=False)
@@ -579,12 +624,15 @@ def compute_forces(positions, velocities, masses, h, density, omega, pressure, s
     # P/(Omega rho^2) once per particle (an O(N) pass: not on the few-active passes, which
     # divide per pair as before; the values are the same)
     spr = np.empty(0) if lazy else pressure_terms(sarr[6], sarr[5], sarr[4])
+    pk = (np.empty((0, N_GATHER)) if lazy else
+          pack_particles(sarr[1], sarr[3], sarr[7], sarr[2], spr, sarr[4], sarr[9], sarr[10],
+                         sarr[11]))
     _force_loop(*sarr, tree, np.ascontiguousarray(hmax_node, dtype=np.float64), lo, per, slots,
                 goff,
                 0 if scheme == "hybrid" else 1, params.tc_for(scheme),
                 0 if params.energy_form == "symmetric" else 1, float(params.conductivity_alpha),
                 float(vp.eta2), tree.order, lazy, *res, float(params.signal_beta), spr, not lazy,
-                bool(signal_velocity))
+                bool(signal_velocity), pk)
     target = tree.order[slots]
     for arr, r in zip(out, res, strict=True):
         arr[target] = r
