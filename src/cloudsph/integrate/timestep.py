@@ -52,6 +52,7 @@ from numba import njit, prange
 
 from cloudsph.errors import InputError, SimulationError
 from cloudsph.tree.neighbours import (
+    HYDRO_GROUP,
     active_slots,
     box_lo,
     gather_pairs_sorted_perm,
@@ -197,19 +198,66 @@ def levels_for(dt, dt_max: float, n_levels: int) -> np.ndarray:
     return k
 
 
+#: groups handled one after the other by one prange iteration of the limiter (their scratch
+#: arrays are allocated once per chunk, not once per group)
+LIMITER_CHUNK = 16
+
+
 @njit(parallel=True, cache=True, fastmath=False)
 def _limiter_gather(tree, spos, sh, hmax, lo, period, mode, slots, goff, sact, stent, slevel,
                     nlim, perm, use_perm, final, min_inactive):
     """Per active slot: max(tentative, max_j level_j - nlim) over its pair neighbours (active
     neighbours with their tentative level) and the minimum level of its inactive neighbours.
     One tree walk per leaf group (``spos`` in tree order; the other arrays too, or
-    (``use_perm``) in particle order, read at ``perm[slot]``)."""
+    (``use_perm``) in particle order, read at ``perm[slot]``), by chunks of ``LIMITER_CHUNK``
+    groups (:func:`_limiter_chunk`)."""
     ng = goff.shape[0] - 1
-    for g in prange(ng):
+    nchunk = (ng + LIMITER_CHUNK - 1) // LIMITER_CHUNK
+    for ch in prange(nchunk):
+        _limiter_chunk(ch, tree, spos, sh, hmax, lo, period, mode, slots, goff, sact, stent,
+                       slevel, nlim, perm, use_perm, final, min_inactive)
+
+
+@njit(cache=True, fastmath=False, error_model="numpy")
+def _limiter_mask(x, y, z, hi, cx, cy, cz, ch, nc, mode, ok):
+    """``ok[k]``: candidate k is a pair neighbour of the point (x, y, z) with smoothing length
+    ``hi`` (r < h_i + h_j, ``mode`` 0; r < 2 max(h_i, h_j), 1): the pair test of
+    :func:`_limiter_chunk`, in a loop without stores to computed addresses (it vectorises)."""
+    for k in range(nc):
+        dx = x - cx[k]
+        dy = y - cy[k]
+        dz = z - cz[k]
+        hj = ch[k]
+        if mode == 0:
+            rr = hi + hj
+        else:
+            rr = 2.0 * (hi if hi > hj else hj)
+        ok[k] = dx * dx + dy * dy + dz * dz < rr * rr
+
+
+@njit(cache=True, fastmath=False)
+def _limiter_chunk(ch, tree, spos, sh, hmax, lo, period, mode, slots, goff, sact, stent, slevel,
+                   nlim, perm, use_perm, final, min_inactive):
+    """The groups ``ch * LIMITER_CHUNK ..`` of :func:`_limiter_gather`: one walk per group, the
+    candidates' h, activity and levels gathered once per group, then per particle a mask of its
+    pair neighbours (:func:`_limiter_mask`), their compaction, and the level maxima and minima
+    over them (the same neighbours as a test per candidate, so the same levels)."""
+    ng = goff.shape[0] - 1
+    glo = np.empty(3)
+    ghi = np.empty(3)
+    gcap = 1024
+    cidx = np.empty(gcap, dtype=np.int64)
+    cx = np.empty(gcap)
+    cy = np.empty(gcap)
+    cz = np.empty(gcap)
+    chh = np.empty(gcap)
+    clev = np.empty(gcap, dtype=np.int64)
+    cact = np.empty(gcap, dtype=np.bool_)
+    ok = np.empty(gcap, dtype=np.bool_)
+    sel = np.empty(gcap, dtype=np.int64)
+    for g in range(ch * LIMITER_CHUNK, min(ng, (ch + 1) * LIMITER_CHUNK)):
         a0 = goff[g]
         a1 = goff[g + 1]
-        glo = np.empty(3)
-        ghi = np.empty(3)
         hg = 0.0
         for a in range(a0, a1):
             ki = slots[a]
@@ -221,46 +269,44 @@ def _limiter_gather(tree, spos, sh, hmax, lo, period, mode, slots, goff, sact, s
                     glo[d] = spos[ki, d]
                 if a == a0 or spos[ki, d] > ghi[d]:
                     ghi[d] = spos[ki, d]
-        gcap = 2048
-        cidx = np.empty(gcap, dtype=np.int64)
-        cx = np.empty(gcap)
-        cy = np.empty(gcap)
-        cz = np.empty(gcap)
         nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg, lo,
                                    period, mode, cidx, cx, cy, cz)
         if nc > gcap:
-            cidx = np.empty(nc, dtype=np.int64)
-            cx = np.empty(nc)
-            cy = np.empty(nc)
-            cz = np.empty(nc)
+            gcap = nc
+            cidx = np.empty(gcap, dtype=np.int64)
+            cx = np.empty(gcap)
+            cy = np.empty(gcap)
+            cz = np.empty(gcap)
+            chh = np.empty(gcap)
+            clev = np.empty(gcap, dtype=np.int64)
+            cact = np.empty(gcap, dtype=np.bool_)
+            ok = np.empty(gcap, dtype=np.bool_)
+            sel = np.empty(gcap, dtype=np.int64)
             nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg,
                                        lo, period, mode, cidx, cx, cy, cz)
+        # per candidate: h, and the level it counts with (active: tentative; inactive: current)
+        for k in range(nc):
+            j = perm[cidx[k]] if use_perm else cidx[k]
+            chh[k] = sh[j]
+            act = sact[j]
+            cact[k] = act
+            clev[k] = stent[j] if act else slevel[j]
         for a in range(a0, a1):
             ki = slots[a]
             pi = perm[ki] if use_perm else ki
-            hi = sh[pi]
+            _limiter_mask(spos[ki, 0], spos[ki, 1], spos[ki, 2], sh[pi], cx, cy, cz, chh, nc,
+                          mode, ok)
+            m = 0
+            for k in range(nc):
+                sel[m] = k
+                m += ok[k]
             lv = stent[pi]
             mn = 1 << 30
-            for k in range(nc):
-                j = cidx[k]
-                if use_perm:
-                    j = perm[j]
-                dx = spos[ki, 0] - cx[k]
-                dy = spos[ki, 1] - cy[k]
-                dz = spos[ki, 2] - cz[k]
-                hj = sh[j]
-                if mode == 0:
-                    rr = hi + hj
-                else:
-                    rr = 2.0 * (hi if hi > hj else hj)
-                if dx * dx + dy * dy + dz * dz >= rr * rr:
-                    continue
-                if sact[j]:
-                    lj = stent[j]
-                else:
-                    lj = slevel[j]
-                    if lj < mn:
-                        mn = lj
+            for t in range(m):
+                k = sel[t]
+                lj = clev[k]
+                if not cact[k] and lj < mn:
+                    mn = lj
                 if lj - nlim > lv:
                     lv = lj - nlim
             final[a] = lv
@@ -323,7 +369,7 @@ def neighbour_limiter(tree, positions, h, hmax, period, mode, active, tentative,
                                                                      level))
     else:
         sh, sact, stent, slevel = sorted_view(tree, h, is_active, tentative, level)
-    goff, _ = group_slots(tree, slots)
+    goff, _ = group_slots(tree, slots, HYDRO_GROUP)
     fin = np.empty(slots.size, dtype=np.int64)
     mn = np.empty(slots.size, dtype=np.int64)
     per = np.asarray(period, dtype=np.float64)

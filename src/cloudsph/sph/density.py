@@ -25,6 +25,7 @@ from cloudsph.errors import InputError
 from cloudsph.sph.kernel import dw_shape, w_shape
 from cloudsph.sph.smoothing import ETA_DEFAULT, N_NEIB_DEFAULT, solve_h_exact_buf, solve_h_gradh
 from cloudsph.tree.neighbours import (
+    HYDRO_GROUP,
     active_slots,
     gather_ball_sorted,
     group_candidates,
@@ -505,7 +506,7 @@ def compute_density(positions, velocities, masses, h, tree: Octree, period,
     svel, sm, sh = (vel, m, hh) if lazy else sorted_view(tree, vel, m, hh)
     res = (np.empty(na), np.empty(na), np.empty(na), np.empty(na), np.empty(na),
            np.empty(na, dtype=np.int64), np.empty(na, dtype=np.int64))
-    goff, _ = group_slots(tree, slots)
+    goff, _ = group_slots(tree, slots, HYDRO_GROUP)
     _density_loop(spos, svel, sm, sh, tree, lo, per, slots, goff, params.scheme_id,
                   int(params.n_neib), float(params.eta), float(params.tol),
                   bool(velocity_derivatives), tree.order, lazy, *res)

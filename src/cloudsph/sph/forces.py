@@ -46,6 +46,7 @@ from cloudsph.sph.conductivity import conductivity_signal
 from cloudsph.sph.kernel import dw_shape, dw_shape_tc
 from cloudsph.sph.viscosity import ViscosityParams, balsara_factor
 from cloudsph.tree.neighbours import (
+    HYDRO_GROUP,
     active_slots,
     box_lo,
     group_candidates_perm,
@@ -155,12 +156,13 @@ def _pair_terms(pk, idx, bx, by, bz, d2, n, tc, eform, eta2, sbeta_sig, want_sig
                 ci, fi_b, ai, bi, vix, viy, viz, wk):
     """Pair terms of the default options' force loop (:func:`_force_one`) for the ``n`` pairs of
     one particle: eqs. 3.33-3.35 and 3.37 + 3.42 term by term with the general loop's
-    expressions, written to the rows ``ROW_TERMS + 0`` (m_j (P_i/rho_i^2 + P_j/rho_j^2 + Pi_ij) F_ij), 1 and
-    2 (the pressure and viscous du/dt terms), 3 (-mu_ij of approaching pairs, else 0), 4
-    (|v_ij|^2) and, with ``want_sig``, 5 (v_sig,ij). The neighbours' values (the rows of the
-    packed array ``pk``, :func:`pack_particles`) are first gathered
-    into the rows ``ROW_GATHER ..`` of the pair work array ``wk`` so that the second loop reads contiguous memory only and
-    vectorises (``error_model="numpy"``: no zero-division test per division)."""
+    expressions, written to the rows ``ROW_TERMS`` + 0 (m_j (P_i/rho_i^2 + P_j/rho_j^2 +
+    Pi_ij) F_ij), 1 and 2 (the pressure and viscous du/dt terms), 3 (-mu_ij of approaching
+    pairs, else 0), 4 (|v_ij|^2) and, with ``want_sig``, 5 (v_sig,ij). The neighbours' values
+    (rows of the packed array ``pk``, :func:`pack_particles`) are first gathered into the rows
+    ``ROW_GATHER ..`` of the pair work array ``wk``, so that the second loop reads contiguous
+    memory only and vectorises (``error_model="numpy"``: no zero-division test per
+    division)."""
     for k in range(n):
         j = idx[k]
         for f in range(N_GATHER):
@@ -620,7 +622,7 @@ def compute_forces(positions, velocities, masses, h, density, omega, pressure, s
             sarr += list(sorted_view(tree, alpha_arr, beta_arr))
     res = (np.empty((na, 3)), np.empty(na), np.empty(na), np.empty(na),
            np.empty(na, dtype=np.int64), np.empty(na))
-    goff, _ = group_slots(tree, slots)
+    goff, _ = group_slots(tree, slots, HYDRO_GROUP)
     # P/(Omega rho^2) once per particle (an O(N) pass: not on the few-active passes, which
     # divide per pair as before; the values are the same)
     spr = np.empty(0) if lazy else pressure_terms(sarr[6], sarr[5], sarr[4])

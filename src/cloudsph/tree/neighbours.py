@@ -456,6 +456,26 @@ def leaf_of_slot(tree):
     return out
 
 
+@njit(cache=True, fastmath=False)
+def group_of_slot(tree, max_count):
+    """int64[N]: for each tree slot the highest node holding it with at most ``max_count``
+    particles (or its leaf, when every ancestor holds more): groups of whole subtrees,
+    contiguous slot ranges in pre-order."""
+    n = tree.order.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    m = tree.node_start.shape[0]
+    node = 0
+    while node < m:
+        if tree.node_is_leaf[node] or tree.node_count[node] <= max_count:
+            b = tree.node_start[node]
+            for k in range(b, b + tree.node_count[node]):
+                out[k] = node
+            node = tree.node_skip[node]
+        else:
+            node += 1
+    return out
+
+
 #: per-tree index arrays (:func:`tree_index`): (id(tree.order), id(tree.node_start)) ->
 #: (weakref to order, weakref to node_start, [slot of each particle, leaf of each slot])
 _INDEX_CACHE: dict[int, tuple] = {}
@@ -521,9 +541,31 @@ def tree_order_reads(n_active: int, n: int) -> bool:
     return n_active < LAZY_FRACTION * n
 
 
-def group_slots(tree, slots):
-    """Split sorted active slots into groups by leaf: (group_offsets, group_leaf)."""
-    leaves = tree_index(tree)[1][slots]
+#: the hydro passes' walk groups: the highest tree nodes of at most this many particles
+#: (:func:`group_of_slot`; larger than the leaves, so one walk serves more particles)
+HYDRO_GROUP = 64
+
+
+def group_nodes(tree: Octree, max_count: int) -> np.ndarray:
+    """:func:`group_of_slot` of the tree, cached with its index arrays (:func:`tree_index`)."""
+    arrays = _index_entry(tree)
+    key = ("group", int(max_count))
+    for k, v in arrays[2:]:
+        if k == key:
+            return v
+    g = group_of_slot(tree, int(max_count))
+    arrays.append((key, g))
+    return g
+
+
+def group_slots(tree, slots, max_count=None):
+    """Split sorted active slots into groups by leaf (``max_count`` None) or by the highest
+    nodes of at most ``max_count`` particles (:func:`group_nodes`): (group_offsets,
+    group_node)."""
+    if max_count is None:
+        leaves = tree_index(tree)[1][slots]
+    else:
+        leaves = group_nodes(tree, max_count)[slots]
     if slots.size == 0:
         return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
     brk = np.nonzero(np.diff(leaves))[0] + 1
