@@ -138,7 +138,7 @@ def test_eos_of_all_particles_reuses_the_unchanged_rows_bit_for_bit(kind):
             keep = rng.uniform(size=rho.size) > 0.01
             rho = rho[keep]
             stepper.eos_rows_removed(keep)
-            assert stepper._EOS_LAST["rho"].shape == rho.shape
+            assert stepper._eos_cache()["rho"].shape == rho.shape
         elif step == 5:
             rho = rho * 1.5
         p, c = stepper._eos_all(params, rho, None)
@@ -147,3 +147,10 @@ def test_eos_of_all_particles_reuses_the_unchanged_rows_bit_for_bit(kind):
         p[:] = 0.0  # a caller writing into the result does not change the kept values
     p, _ = stepper._eos_all(params, rho, None)
     assert np.array_equal(p, stepper._eos(params, rho, None)[0])
+    # another thread keeps its own values: this thread's are untouched by its call
+    import threading
+
+    other = threading.Thread(target=stepper._eos_all, args=(params, rho[:100] * 3.0, None))
+    other.start()
+    other.join()
+    assert np.array_equal(stepper._eos_cache()["rho"], rho)

@@ -95,6 +95,7 @@ allocator keeps the step's work arrays between steps instead of handing their pa
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
@@ -255,8 +256,16 @@ def _eos(params: HydroParams, rho, u):
     return np.ascontiguousarray(p), np.ascontiguousarray(c)
 
 
-#: the last barotropic evaluation of :func:`_eos_all`: {"eos", "rho", "p", "c"}
-_EOS_LAST: dict = {}
+_EOS_LOCAL = threading.local()
+
+
+def _eos_cache() -> dict:
+    """The last barotropic evaluation of :func:`_eos_all` in this thread: {"eos", "rho", "p",
+    "c"}. One per thread, so runs stepped in two threads of one process never share it."""
+    cache = getattr(_EOS_LOCAL, "cache", None)
+    if cache is None:
+        cache = _EOS_LOCAL.cache = {}
+    return cache
 
 
 def _eos_all(params: HydroParams, rho, u):
@@ -266,7 +275,7 @@ def _eos_all(params: HydroParams, rho, u):
     as evaluating all (a step with few active particles changes few densities)."""
     if not eos_mod.is_barotropic(params.eos):
         return _eos(params, rho, u)
-    last = _EOS_LAST
+    last = _eos_cache()
     old = last.get("rho")
     if old is None or last["eos"] is not params.eos or old.shape != rho.shape:
         p, c = _eos(params, rho, u)
@@ -284,10 +293,11 @@ def _eos_all(params: HydroParams, rho, u):
 def eos_rows_removed(keep) -> None:
     """Particles with ``keep == False`` left the gas (sink accretion): the kept EOS values of
     :func:`_eos_all` lose the same rows, so the next call still reuses the others."""
-    old = _EOS_LAST.get("rho")
+    cache = _eos_cache()
+    old = cache.get("rho")
     if old is not None and old.shape == keep.shape:
         for k in ("rho", "p", "c"):
-            _EOS_LAST[k] = _EOS_LAST[k][keep]
+            cache[k] = cache[k][keep]
 
 
 @dataclass
