@@ -56,6 +56,7 @@ from cloudsph.tree.neighbours import (
     active_slots,
     box_lo,
     gather_pairs_sorted_perm,
+    group_box_perm,
     group_candidates_perm,
     group_slots,
     sorted_view,
@@ -236,6 +237,15 @@ def _limiter_mask(x, y, z, hi, cx, cy, cz, ch, nc, mode, ok):
 
 
 @njit(cache=True, fastmath=False)
+def _limiter_scratch(cap):
+    """The per-group scratch of :func:`_limiter_chunk` for ``cap`` candidates: their numbers,
+    positions, h, levels, activity, the pair mask and the selected slots."""
+    return (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap), np.empty(cap),
+            np.empty(cap), np.empty(cap, dtype=np.int64), np.empty(cap, dtype=np.bool_),
+            np.empty(cap, dtype=np.bool_), np.empty(cap, dtype=np.int64))
+
+
+@njit(cache=True, fastmath=False)
 def _limiter_chunk(ch, tree, spos, sh, hmax, lo, period, mode, slots, goff, sact, stent, slevel,
                    nlim, perm, use_perm, final, min_inactive):
     """The groups ``ch * LIMITER_CHUNK ..`` of :func:`_limiter_gather`: one walk per group, the
@@ -246,42 +256,16 @@ def _limiter_chunk(ch, tree, spos, sh, hmax, lo, period, mode, slots, goff, sact
     glo = np.empty(3)
     ghi = np.empty(3)
     gcap = 1024
-    cidx = np.empty(gcap, dtype=np.int64)
-    cx = np.empty(gcap)
-    cy = np.empty(gcap)
-    cz = np.empty(gcap)
-    chh = np.empty(gcap)
-    clev = np.empty(gcap, dtype=np.int64)
-    cact = np.empty(gcap, dtype=np.bool_)
-    ok = np.empty(gcap, dtype=np.bool_)
-    sel = np.empty(gcap, dtype=np.int64)
+    cidx, cx, cy, cz, chh, clev, cact, ok, sel = _limiter_scratch(gcap)
     for g in range(ch * LIMITER_CHUNK, min(ng, (ch + 1) * LIMITER_CHUNK)):
         a0 = goff[g]
         a1 = goff[g + 1]
-        hg = 0.0
-        for a in range(a0, a1):
-            ki = slots[a]
-            hk = sh[perm[ki]] if use_perm else sh[ki]
-            if hk > hg:
-                hg = hk
-            for d in range(3):
-                if a == a0 or spos[ki, d] < glo[d]:
-                    glo[d] = spos[ki, d]
-                if a == a0 or spos[ki, d] > ghi[d]:
-                    ghi[d] = spos[ki, d]
+        hg = group_box_perm(slots, a0, a1, spos, sh, perm, use_perm, glo, ghi)
         nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg, lo,
                                    period, mode, cidx, cx, cy, cz)
         if nc > gcap:
             gcap = nc
-            cidx = np.empty(gcap, dtype=np.int64)
-            cx = np.empty(gcap)
-            cy = np.empty(gcap)
-            cz = np.empty(gcap)
-            chh = np.empty(gcap)
-            clev = np.empty(gcap, dtype=np.int64)
-            cact = np.empty(gcap, dtype=np.bool_)
-            ok = np.empty(gcap, dtype=np.bool_)
-            sel = np.empty(gcap, dtype=np.int64)
+            cidx, cx, cy, cz, chh, clev, cact, ok, sel = _limiter_scratch(gcap)
             nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg,
                                        lo, period, mode, cidx, cx, cy, cz)
         # per candidate: h, and the level it counts with (active: tentative; inactive: current)

@@ -49,6 +49,7 @@ from cloudsph.tree.neighbours import (
     HYDRO_GROUP,
     active_slots,
     box_lo,
+    group_box_perm,
     group_candidates_perm,
     group_slots,
     sorted_view,
@@ -401,6 +402,17 @@ def _pair_mask(x, y, z, hi, ki, ccx, ccy, ccz, cch, cidx, nc, mode, ok):
 
 
 @njit(cache=True, fastmath=False)
+def _force_scratch(cap):
+    """The scratch rows of :func:`_force_chunk` for ``cap`` candidates, in arrays with padded rows
+    (row_stride): the candidates and pair lists (8 float rows), their slots (3 int rows), the
+    pair loop's work array (as long as the candidates, since a pair list is a subset of them)
+    and the filter mask."""
+    n = row_stride(cap)
+    return (np.empty((8, n)), np.empty((3, n), dtype=np.int64), np.empty((N_ROWS, n)),
+            np.empty(n, dtype=np.bool_))
+
+
+@njit(cache=True, fastmath=False)
 def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, salpha, sbeta, tree,
                  hmax, lo, period, slots, goff, scheme, tc, eform, alpha_u, eta2, perm, use_perm,
                  acc, dudt, mumax, vrel, npair, vsig, beta_sig, spr, have_pr, want_sig, pk):
@@ -422,47 +434,12 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
     glo = np.empty(3)
     ghi = np.empty(3)
     gcap = 768
-    # the scratch rows in arrays with padded rows (row_stride): the candidates and pair lists,
-    # their slots, and the pair loop's work array (as long as the candidates, since a pair list
-    # is a subset of them)
-    wk = np.empty((8, row_stride(gcap)))
-    iw = np.empty((3, row_stride(gcap)), dtype=np.int64)
-    pw = np.empty((N_ROWS, row_stride(gcap)))
-    ok = np.empty(row_stride(gcap), dtype=np.bool_)
-    ccx = wk[0]
-    ccy = wk[1]
-    ccz = wk[2]
-    cch = wk[3]
-    bx = wk[4]
-    by = wk[5]
-    bz = wk[6]
-    d2 = wk[7]
-    cidx = iw[0]
-    sel = iw[1]
-    idx = iw[2]
+    wk, iw, pw, ok = _force_scratch(gcap)
     for g in range(ch * GROUP_CHUNK, min(ng, (ch + 1) * GROUP_CHUNK)):
         a0 = goff[g]
         a1 = goff[g + 1]
-        hg = 0.0
-        for a in range(a0, a1):
-            ki = slots[a]
-            hk = sh[perm[ki]] if use_perm else sh[ki]
-            if hk > hg:
-                hg = hk
-            for d in range(3):
-                if a == a0 or spos[ki, d] < glo[d]:
-                    glo[d] = spos[ki, d]
-                if a == a0 or spos[ki, d] > ghi[d]:
-                    ghi[d] = spos[ki, d]
-        nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg, lo,
-                                   period, mode, cidx, ccx, ccy, ccz)
-        if nc > gcap:
-            # a particle's list is a subset of the group's candidates: size the buffers once
-            gcap = nc
-            wk = np.empty((8, row_stride(gcap)))
-            iw = np.empty((3, row_stride(gcap)), dtype=np.int64)
-            pw = np.empty((N_ROWS, row_stride(gcap)))
-            ok = np.empty(row_stride(gcap), dtype=np.bool_)
+        hg = group_box_perm(slots, a0, a1, spos, sh, perm, use_perm, glo, ghi)
+        while True:
             ccx = wk[0]
             ccy = wk[1]
             ccz = wk[2]
@@ -474,8 +451,13 @@ def _force_chunk(ch, spos, svel, smass, sh, srho, somega, sp, sc, su, sfbal, sal
             cidx = iw[0]
             sel = iw[1]
             idx = iw[2]
-            nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg,
-                                       lo, period, mode, cidx, ccx, ccy, ccz)
+            nc = group_candidates_perm(tree, spos, sh, perm, use_perm, hmax, glo, ghi, hg, lo,
+                                       period, mode, cidx, ccx, ccy, ccz)
+            if nc <= gcap:
+                break
+            # a particle's list is a subset of the group's candidates: size the buffers once
+            gcap = nc
+            wk, iw, pw, ok = _force_scratch(gcap)
         for k in range(nc):
             cch[k] = sh[perm[cidx[k]]] if use_perm else sh[cidx[k]]
         for a in range(a0, a1):

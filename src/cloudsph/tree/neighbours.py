@@ -339,6 +339,25 @@ def group_candidates(tree, spos, sh, hmax_node, glo, ghi, hg, lo, period, mode, 
 
 
 @njit(cache=True, fastmath=False)
+def group_box_perm(slots, a0, a1, spos, sh, perm, use_perm, glo, ghi):
+    """The box (``glo``, ``ghi``, written in place) of the group's particles ``slots[a0:a1]``
+    (rows of the tree-order positions ``spos``) and their largest h (``sh``, through ``perm``
+    when ``use_perm``), returned: the group arguments of :func:`group_candidates_perm`."""
+    hg = 0.0
+    for a in range(a0, a1):
+        ki = slots[a]
+        hk = sh[perm[ki]] if use_perm else sh[ki]
+        if hk > hg:
+            hg = hk
+        for d in range(3):
+            if a == a0 or spos[ki, d] < glo[d]:
+                glo[d] = spos[ki, d]
+            if a == a0 or spos[ki, d] > ghi[d]:
+                ghi[d] = spos[ki, d]
+    return hg
+
+
+@njit(cache=True, fastmath=False)
 def group_candidates_perm(tree, spos, sh, perm, use_perm, hmax_node, glo, ghi, hg, lo, period,
                           mode, cidx, cx, cy, cz):
     """Candidates for all the particles of a group (a leaf) in one walk.
