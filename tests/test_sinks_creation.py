@@ -329,6 +329,16 @@ def _same_formation(a, b):
         assert getattr(a.sinks, f).tobytes() == getattr(b.sinks, f).tobytes(), f
 
 
+def two_clumps():
+    """Two bound clumps 10 R_sink apart (the second heavier and warmer): gas and pressures."""
+    a, pa = clump(centre=(0.0, 0.0, 0.0), id0=0)
+    b, pb = clump(centre=(10 * R_SINK, 0.0, 0.0), id0=10_000, mass=1.5 * M_CLUMP, alpha=0.6)
+    gas = GasParticles(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
+                         ("position", "velocity", "mass", "smoothing_length", "density",
+                          "internal_energy", "kind", "ids")))
+    return gas, np.concatenate([pa, pb])
+
+
 def test_direct_group_search_gives_the_tree_search_result(monkeypatch):
     """Few candidates: groups by direct passes over the gas; many: through an octree. Both give
     the same groups, so the whole result is the same to the bit (two clumps, where the second
@@ -336,12 +346,7 @@ def test_direct_group_search_gives_the_tree_search_result(monkeypatch):
     from cloudsph.boundaries import Box, wrap
     from cloudsph.sinks import creation
 
-    a, pa = clump(centre=(0.0, 0.0, 0.0), id0=0)
-    b, pb = clump(centre=(10 * R_SINK, 0.0, 0.0), id0=10_000, mass=1.5 * M_CLUMP, alpha=0.6)
-    gas = GasParticles(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
-                         ("position", "velocity", "mass", "smoothing_length", "density",
-                          "internal_energy", "kind", "ids")))
-    p = np.concatenate([pa, pb])
+    gas, p = two_clumps()
     box = Box.periodic_cuboid((0.0, 0.0, 0.0), (0.1, 0.1, 0.1))
     c, pc = clump()
     acc_c, pot_c = forces(c)
@@ -362,12 +367,7 @@ def test_first_failure_mode_forms_the_same_sinks():
     """``first_failure=True`` (the integrator's mode) stops at the first failed check, cheap
     ones first: the same sinks, groups and rejected candidates, each with one reason that the
     full evaluation also reports; a callable pressure gives the array's result."""
-    a, pa = clump(centre=(0.0, 0.0, 0.0), id0=0)
-    b, pb = clump(centre=(10 * R_SINK, 0.0, 0.0), id0=10_000, mass=1.5 * M_CLUMP, alpha=0.6)
-    gas = GasParticles(*(np.concatenate([getattr(a, f), getattr(b, f)]) for f in
-                         ("position", "velocity", "mass", "smoothing_length", "density",
-                          "internal_energy", "kind", "ids")))
-    p = np.concatenate([pa, pb])
+    gas, p = two_clumps()
     full = run(gas, p, params())
     fast = run(gas, lambda idx: p[idx], params(), first_failure=True)
     assert full.sinks.n == 1 and len(full.rejected) > 10
